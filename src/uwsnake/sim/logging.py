@@ -1,0 +1,60 @@
+"""Turn a simulated state history into named signals (a sink: blocks never log themselves)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..models.base import SIGNAL_UNITS, AbstractRobotModel
+from .blocks import ClosedLoop
+from .simulate import Result
+
+__all__ = ["log_signals", "plant_of"]
+
+
+def plant_of(loop: ClosedLoop) -> AbstractRobotModel:
+    """The robot model in ``loop``."""
+    for b in loop.blocks:
+        if isinstance(b, AbstractRobotModel):
+            return b
+    raise ValueError("the loop has no robot model")
+
+
+def log_signals(loop: ClosedLoop, result: Result) -> Result:
+    """Fill ``result.signals`` with the plant's derived signals and every block output.
+
+    Plant signals (positions, velocities, orientation, heading, v_t/v_n, joint coordinates)
+    are computed vectorised from the states. Other block outputs (references, torques, …)
+    are evaluated at each grid point; vector outputs become columns ``name_1 … name_k``.
+    """
+    plant = plant_of(loop)
+    Xp = result.states[:, loop.state_slice(plant.name)]
+    sig = dict(plant.kinematic_signals(Xp))
+    units = {k: SIGNAL_UNITS.get(k, "rad" if k.startswith("theta_") else "") for k in sig}
+    phi, dphi = plant.joint_coordinates(Xp)
+    ju = plant.joint_unit
+    for i in range(phi.shape[1]):
+        sig[f"phi_{i + 1}"] = phi[:, i]
+        units[f"phi_{i + 1}"] = ju
+    for i in range(phi.shape[1]):
+        sig[f"phi_dot_{i + 1}"] = dphi[:, i]
+        units[f"phi_dot_{i + 1}"] = ju + "/s"
+    collected: dict[str, list] = {}
+    for k, tk in enumerate(result.t):
+        for name, value in loop.signals(float(tk), result.states[k]).items():
+            if name == "plant_state":
+                continue
+            collected.setdefault(name, []).append(np.atleast_1d(np.asarray(value, dtype=float)))
+    block_units = {"phi_ref": ju, "dphi_ref": ju + "/s", "ddphi_ref": ju + "/s^2",
+                   "u": "N m" if ju == "rad" else "N"}
+    for name, rows in collected.items():
+        arr = np.vstack(rows) if rows else np.zeros((0, 1))
+        if arr.shape[1] == 1:
+            sig[name] = arr[:, 0]
+            units[name] = block_units.get(name, "")
+        else:
+            for i in range(arr.shape[1]):
+                sig[f"{name}_{i + 1}"] = arr[:, i]
+                units[f"{name}_{i + 1}"] = block_units.get(name, "")
+    result.signals = sig
+    result.units = units
+    return result

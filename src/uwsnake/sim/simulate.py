@@ -1,0 +1,174 @@
+"""``simulate()``: integrate a closed loop and log it on a uniform time grid."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any, Callable
+
+import numpy as np
+from scipy.integrate import BDF, DOP853, LSODA, RK23, RK45, Radau
+
+from .blocks import ClosedLoop
+
+__all__ = ["SolverOptions", "Result", "simulate", "SOLVERS"]
+
+SOLVERS = {"RK45": RK45, "RK23": RK23, "DOP853": DOP853, "LSODA": LSODA, "BDF": BDF, "Radau": Radau}
+
+
+@dataclass(frozen=True)
+class SolverOptions:
+    """How to integrate.
+
+    The thesis used Matlab's ode15s/ode45 with ``rtol = atol = 1e-5``; those tolerances are
+    the default. ``LSODA`` switches between non-stiff (Adams) and stiff (BDF) methods by
+    itself, so it suits both the feedback-linearised loops and stiff PD joint loops.
+    """
+
+    method: str = "LSODA"
+    rtol: float = 1e-5
+    atol: float = 1e-5
+    max_step: float = math.inf
+
+    def __post_init__(self) -> None:
+        if self.method not in SOLVERS:
+            raise ValueError(f"solver.method = {self.method!r}: must be one of {', '.join(SOLVERS)}")
+        for key in ("rtol", "atol"):
+            v = getattr(self, key)
+            if not (isinstance(v, (int, float)) and 0 < v < 1):
+                raise ValueError(f"solver.{key} = {v!r}: must be a number in (0, 1)")
+        if not (isinstance(self.max_step, (int, float)) and self.max_step > 0):
+            raise ValueError(f"solver.max_step = {self.max_step!r}: must be > 0")
+
+
+@dataclass
+class Result:
+    """What a simulation produced.
+
+    Attributes
+    ----------
+    t : ndarray (T,)
+        Uniform output grid, s (truncated where a failed run stopped).
+    states : ndarray (T, n_states)
+        Loop state on the grid.
+    state_names : tuple of str
+    status : str
+        ``"ok"`` or ``"failed"``.
+    message : str
+        Why and when a failed run stopped (empty when ok).
+    signals : dict of str -> ndarray
+        Named time series (filled by :func:`uwsnake.sim.logging.log_signals`).
+    units : dict of str -> str
+    config : dict
+        The resolved scenario the run came from (SI units), if any.
+    n_rhs : int
+        Number of right-hand-side evaluations.
+    """
+
+    t: np.ndarray
+    states: np.ndarray
+    state_names: tuple[str, ...]
+    status: str = "ok"
+    message: str = ""
+    signals: dict[str, np.ndarray] = field(default_factory=dict)
+    units: dict[str, str] = field(default_factory=dict)
+    config: dict[str, Any] = field(default_factory=dict)
+    n_rhs: int = 0
+
+    @property
+    def ok(self) -> bool:
+        return self.status == "ok"
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        if name == "t":
+            return self.t
+        if name in self.signals:
+            return self.signals[name]
+        if name in self.state_names:
+            return self.states[:, self.state_names.index(name)]
+        raise KeyError(f"no signal {name!r}; available: t, {', '.join(self.signals)}")
+
+
+class _Stop(Exception):
+    pass
+
+
+def simulate(loop: ClosedLoop, t_final: float, *, t_start: float = 0.0, output_step: float = 0.01,
+             solver: SolverOptions = SolverOptions(), x0: np.ndarray | None = None,
+             progress: Callable[[float], None] | None = None) -> Result:
+    """Integrate ``loop`` from ``t_start`` to ``t_final``, logging states every ``output_step``.
+
+    The solver restarts at every breakpoint the blocks declare (switches of piecewise inputs).
+    A run that fails (solver error, non-finite state, exception in a block) returns the grid
+    up to the last good step with ``status = "failed"`` and a message giving time and cause.
+
+    Parameters
+    ----------
+    loop : ClosedLoop
+    t_final : float
+        End time, s.
+    output_step : float
+        Spacing of the uniform output grid, s.
+    solver : SolverOptions
+    x0 : ndarray, optional
+        Initial loop state (default: ``loop.initial_state()``).
+    progress : callable, optional
+        Called with the fraction done (0..1) after each solver step.
+    """
+    if not (t_final > t_start):
+        raise ValueError(f"duration = {t_final - t_start!r}: must be > 0")
+    if not (0 < output_step <= t_final - t_start):
+        raise ValueError(f"output_step = {output_step!r}: must be > 0 and <= the duration")
+    x = np.array(loop.initial_state() if x0 is None else x0, dtype=float)
+    names = loop.state_names
+    n_out = int(math.floor((t_final - t_start) / output_step + 1e-9)) + 1
+    t_grid = t_start + output_step * np.arange(n_out)
+    X = np.empty((n_out, x.size))
+    X[0] = x
+    filled = 1
+    count = [0]
+
+    def fun(t, y):
+        count[0] += 1
+        return loop.derivatives(t, y)
+
+    cls = SOLVERS[solver.method]
+    bps = [t_start] + loop.breakpoints(t_start, t_final) + [t_final]
+    status, message = "ok", ""
+    t_now = t_start
+    try:
+        if not np.all(np.isfinite(x)):
+            raise _Stop(f"initial state {_bad(names, x)} is not finite")
+        for a, b in zip(bps[:-1], bps[1:]):
+            ode = cls(fun, a, x, b, rtol=solver.rtol, atol=solver.atol, max_step=solver.max_step)
+            while ode.status == "running":
+                msg = ode.step()
+                if ode.status == "failed":
+                    raise _Stop(f"solver {solver.method} failed at t = {ode.t:.6g} s: {msg}")
+                if not np.all(np.isfinite(ode.y)):
+                    raise _Stop(f"state {_bad(names, ode.y)} became non-finite at t = {ode.t:.6g} s")
+                hi = filled
+                while hi < n_out and t_grid[hi] <= ode.t + 1e-12:
+                    hi += 1
+                if hi > filled:
+                    dense = ode.dense_output()
+                    X[filled:hi] = dense(t_grid[filled:hi]).T
+                    filled = hi
+                t_now = ode.t
+                if progress is not None:
+                    progress((t_now - t_start) / (t_final - t_start))
+            x = ode.y
+    except _Stop as exc:
+        status, message = "failed", str(exc)
+    except (ArithmeticError, ValueError, np.linalg.LinAlgError) as exc:
+        status, message = "failed", f"simulation stopped at t = {t_now:.6g} s: {type(exc).__name__}: {exc}"
+    if status == "ok" and filled < n_out:      # grid point within rounding of t_final
+        X[filled:] = x
+        filled = n_out
+    return Result(t=t_grid[:filled].copy(), states=X[:filled].copy(), state_names=names,
+                  status=status, message=message, n_rhs=count[0])
+
+
+def _bad(names, y) -> str:
+    idx = np.flatnonzero(~np.isfinite(y))
+    return ", ".join(f"{names[i]} = {y[i]}" for i in idx[:3]) if len(names) == len(y) else "vector"

@@ -19,12 +19,13 @@ def plant_of(loop: ClosedLoop) -> AbstractRobotModel:
     raise ValueError("the loop has no robot model")
 
 
-def log_signals(loop: ClosedLoop, result: Result) -> Result:
+def log_signals(loop: ClosedLoop, result: Result, *, block_outputs: bool = True) -> Result:
     """Fill ``result.signals`` with the plant's derived signals and every block output.
 
-    Plant signals (positions, velocities, orientation, heading, v_t/v_n, joint coordinates)
-    are computed vectorised from the states. Other block outputs (references, torques, …)
-    are evaluated at each grid point; vector outputs become columns ``name_1 … name_k``.
+    Plant signals (positions, velocities, orientation, heading, v_t/v_n, joint coordinates,
+    link CM positions ``link_x_i``, ``link_y_i``) are computed vectorised from the states. Other block outputs (references, torques, …)
+    are evaluated at each grid point (skipped with ``block_outputs=False``, which is much
+    cheaper); vector outputs become columns ``name_1 … name_k``.
     """
     plant = plant_of(loop)
     Xp = result.states[:, loop.state_slice(plant.name)]
@@ -38,8 +39,13 @@ def log_signals(loop: ClosedLoop, result: Result) -> Result:
     for i in range(phi.shape[1]):
         sig[f"phi_dot_{i + 1}"] = dphi[:, i]
         units[f"phi_dot_{i + 1}"] = ju + "/s"
+    links = np.array([plant.link_positions(x) for x in Xp]).reshape(len(result.t), plant.n, 2)
+    for i in range(plant.n):
+        sig[f"link_x_{i + 1}"] = links[:, i, 0]
+        sig[f"link_y_{i + 1}"] = links[:, i, 1]
+        units[f"link_x_{i + 1}"] = units[f"link_y_{i + 1}"] = "m"
     collected: dict[str, list] = {}
-    for k, tk in enumerate(result.t):
+    for k, tk in enumerate(result.t if block_outputs else ()):
         for name, value in loop.signals(float(tk), result.states[k]).items():
             if name == "plant_state":
                 continue

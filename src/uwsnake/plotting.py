@@ -1,0 +1,449 @@
+"""Plots of simulation results (the core never plots; this module only reads a ``Result``).
+
+Every ``plot_*`` function has the signature ``(result, ax=None, *, ...) -> Axes``: it draws into
+``ax`` when one is given and otherwise creates a new :class:`matplotlib.figure.Figure` with a
+single axes. Figures are built with the object-oriented API only (no ``pyplot``), so no GUI
+backend is needed; :func:`save_figure` renders through Agg.
+
+The functions read the signals filled by :func:`uwsnake.sim.logging.log_signals`:
+``p_x, p_y`` (CM position, m), ``theta`` (θ̄ of Definition 3 for the complex model, θ for the
+control-oriented one, rad), ``theta_head`` (θ_N, rad), ``speed`` and ``speed_rel`` (|ṗ| and
+|ṗ − v_c|, m/s), joint coordinates ``phi_i`` with references ``phi_ref_i`` (rad for the complex
+model, m for the control-oriented one; the unit is taken from ``result.units``), torques or
+forces ``u_i`` and link CM positions ``link_x_i, link_y_i`` (link N is the head).
+
+:func:`comparison_figure` reproduces the layout of the thesis's Figures 2.6–2.13: (a) the paths
+of several runs, (b) their orientation and (c) their speed against time.
+"""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+from typing import Iterable, Mapping
+
+import numpy as np
+from matplotlib.axes import Axes
+from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
+
+from .sim.simulate import Result
+
+__all__ = [
+    "plot_path",
+    "plot_orientation",
+    "plot_joints",
+    "plot_speed",
+    "plot_torques",
+    "overview_figure",
+    "comparison_figure",
+    "save_figure",
+]
+
+_JOINT = re.compile(r"^phi_(\d+)$")
+_TORQUE = re.compile(r"^u_(\d+)$")
+_LINK_X = re.compile(r"^link_x_(\d+)$")
+
+
+# --------------------------------------------------------------------------- helpers
+
+def _axes(ax: Axes | None, figsize=(6.4, 4.0)) -> Axes:
+    """``ax`` itself, or the single axes of a new figure."""
+    if ax is not None:
+        return ax
+    fig = Figure(figsize=figsize, layout="constrained")
+    return fig.add_subplot()
+
+
+def _signal(result: Result, name: str) -> np.ndarray:
+    """Signal ``name`` of ``result`` as a float array, with a helpful error when missing."""
+    if name == "t":
+        return np.asarray(result.t, dtype=float)
+    if name not in result.signals:
+        hint = "" if result.signals else " (result.signals is empty: call uwsnake.sim.logging.log_signals first)"
+        raise KeyError(f"result has no signal {name!r}{hint}")
+    return np.asarray(result.signals[name], dtype=float)
+
+
+def _indexed(result: Result, pattern: re.Pattern) -> list[int]:
+    """Sorted 1-based indices ``i`` of the signals whose names match ``pattern`` (``name_i``)."""
+    return sorted(int(m.group(1)) for m in map(pattern.match, result.signals) if m)
+
+
+def _angle_scale(unit: str) -> tuple[float, str]:
+    """Factor and display unit: radians are shown in degrees, anything else as it is."""
+    if unit == "rad":
+        return 180.0 / np.pi, "deg"
+    if unit == "rad/s":
+        return 180.0 / np.pi, "deg/s"
+    return 1.0, unit
+
+
+def _legend_right(ax: Axes, **kwargs) -> None:
+    """A legend outside the axes on the right, so it never hides oscillating curves."""
+    n = len(kwargs.get("handles", ax.get_lines()))
+    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0, fontsize="small",
+              ncol=1 if n <= 12 else 2, **kwargs)
+
+
+def _ylabel(quantity: str, unit: str) -> str:
+    return f"{quantity} [{unit}]" if unit else quantity
+
+
+def _model_name(result: Result) -> str:
+    model = result.config.get("model", "") if isinstance(result.config, Mapping) else ""
+    return str(model).replace("_", "-")
+
+
+def _title(result: Result) -> str:
+    cfg = result.config if isinstance(result.config, Mapping) else {}
+    name = cfg.get("name") or "simulation"
+    model = _model_name(result)
+    title = f"{name} ({model} model)" if model else str(name)
+    if not result.ok:
+        title += " — run failed"
+    return title
+
+
+# --------------------------------------------------------------------------- single panels
+
+def plot_path(result: Result, ax: Axes | None = None, *, snapshots: int = 6, label: str | None = None,
+              color=None, times: bool = True) -> Axes:
+    """Path of the centre of mass in the plane, with snapshots of the body.
+
+    Parameters
+    ----------
+    result : Result
+        A run with logged signals ``p_x``, ``p_y`` (m) and, for the snapshots, the link CM
+        positions ``link_x_i``, ``link_y_i`` (m; link N is the head).
+    ax : Axes, optional
+        Axes to draw into; a new figure is created when omitted.
+    snapshots : int, optional
+        Number of body snapshots at evenly spaced output times (first and last included);
+        0 draws none. Each snapshot is a line through the link CMs; the heads of all
+        snapshots are marked by one marker-only line. Ignored when link positions are not
+        logged.
+    label : str, optional
+        Legend label of the CM path.
+    color : optional
+        Matplotlib colour of path and snapshots (next colour of the cycle by default).
+    times : bool, optional
+        Write the time of each snapshot next to its head (as text, not lines).
+
+    Returns
+    -------
+    Axes
+        ``ax.lines`` gets, in this order: the CM path, one line per snapshot, and the head
+        markers (when there are snapshots). The aspect ratio is equal.
+
+    Raises
+    ------
+    ValueError
+        If ``snapshots`` is negative.
+    """
+    if int(snapshots) != snapshots or snapshots < 0:
+        raise ValueError(f"snapshots = {snapshots!r}: must be an integer >= 0")
+    ax = _axes(ax)
+    px, py = _signal(result, "p_x"), _signal(result, "p_y")
+    (path,) = ax.plot(px, py, color=color, lw=1.6, zorder=3,
+                      label=label if label is not None else "CM path")
+    color = path.get_color()
+    links = _indexed(result, _LINK_X)
+    if snapshots and links and len(px):
+        X = np.column_stack([_signal(result, f"link_x_{i}") for i in links])
+        Y = np.column_stack([_signal(result, f"link_y_{i}") for i in links])
+        idx = np.unique(np.round(np.linspace(0, len(px) - 1, int(snapshots))).astype(int))
+        t = _signal(result, "t")
+        for k in idx:
+            ax.plot(X[k], Y[k], color=color, lw=1.0, alpha=0.5, marker="o", ms=2.0, zorder=2,
+                    solid_capstyle="round")
+        ax.plot(X[idx, -1], Y[idx, -1], linestyle="none", marker="o", ms=5.0, mfc=color, mec="k",
+                mew=0.6, color=color, zorder=4)
+        if times:
+            for k in idx:
+                ax.annotate(f"{t[k]:.4g} s", (X[k, -1], Y[k, -1]), xytext=(0, 6),
+                            textcoords="offset points", ha="center", va="bottom",
+                            fontsize="x-small", color="0.25", zorder=5)
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.grid(True, alpha=0.3)
+    return ax
+
+
+def plot_orientation(result: Result, ax: Axes | None = None, *, label: str | None = None,
+                     head: bool = True, color=None) -> Axes:
+    """Orientation θ (θ̄, Definition 3, for the complex model) and head angle θ_N against time.
+
+    Parameters
+    ----------
+    result : Result
+        A run with logged ``theta`` and ``theta_head`` (rad); both are drawn in degrees.
+    ax : Axes, optional
+        Axes to draw into; a new figure is created when omitted.
+    label : str, optional
+        Legend label of θ (default ``"orientation θ"``); the head line is labelled
+        ``"<label>, head θ_N"``.
+    head : bool, optional
+        Also draw the head angle θ_N (dotted, same colour). It is skipped when it equals θ,
+        as for the control-oriented model, where heading and orientation coincide.
+    color : optional
+        Matplotlib colour (next colour of the cycle by default).
+
+    Returns
+    -------
+    Axes
+        With one line for θ and, when drawn, a second one for θ_N.
+    """
+    ax = _axes(ax)
+    t = _signal(result, "t")
+    theta = _signal(result, "theta")
+    scale, unit = _angle_scale(result.units.get("theta", "rad"))
+    (line,) = ax.plot(t, scale * theta, color=color, lw=1.5, label=label or "orientation θ")
+    if head and "theta_head" in result.signals:
+        th = _signal(result, "theta_head")
+        if not np.array_equal(th, theta):
+            head_label = f"{label}, head $\\theta_N$" if label else "head $\\theta_N$"
+            ax.plot(t, scale * th, color=line.get_color(), lw=0.8, ls=":", label=head_label)
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel(_ylabel("orientation", unit))
+    ax.grid(True, alpha=0.3)
+    return ax
+
+
+def plot_joints(result: Result, ax: Axes | None = None, *, joints: Iterable[int] | None = None) -> Axes:
+    """Joint coordinates φ_i (solid) and their references φ_ref,i (dashed, same colour).
+
+    Parameters
+    ----------
+    result : Result
+        A run with logged ``phi_i`` and, where available, ``phi_ref_i``. Joint angles in rad
+        (complex model) are drawn in degrees; link displacements in m (control-oriented
+        model) are drawn as they are. The unit comes from ``result.units``.
+    ax : Axes, optional
+        Axes to draw into; a new figure is created when omitted.
+    joints : iterable of int, optional
+        1-based joint numbers to draw (default: all).
+
+    Returns
+    -------
+    Axes
+        Lines alternate measured, reference for each joint (a reference is omitted when it is
+        not logged). The legend uses proxy handles, so it adds no lines to ``ax.lines``.
+
+    Raises
+    ------
+    ValueError
+        If a requested joint is not in the result.
+    """
+    available = _indexed(result, _JOINT)
+    if not available:
+        raise KeyError("result has no joint signals phi_1 …" +
+                       ("" if result.signals else " (call uwsnake.sim.logging.log_signals first)"))
+    if joints is None:
+        chosen = available
+    else:
+        chosen = [int(j) for j in joints]
+        bad = [j for j in chosen if j not in available]
+        if bad:
+            raise ValueError(f"joints = {bad}: the result has joints {available[0]}..{available[-1]}")
+    ax = _axes(ax)
+    t = _signal(result, "t")
+    unit = result.units.get(f"phi_{chosen[0]}", "") if chosen else ""
+    scale, shown = _angle_scale(unit)
+    handles = []
+    for k, j in enumerate(chosen):
+        c = f"C{k % 10}"
+        ax.plot(t, scale * _signal(result, f"phi_{j}"), color=c, lw=1.2, label=f"$\\phi_{{{j}}}$")
+        handles.append(Line2D([], [], color=c, lw=1.2, label=f"$\\phi_{{{j}}}$"))
+        if f"phi_ref_{j}" in result.signals:
+            ax.plot(t, scale * _signal(result, f"phi_ref_{j}"), color=c, lw=1.0, ls="--",
+                    label=f"$\\phi_{{{j},\\mathrm{{ref}}}}$")
+    if any(f"phi_ref_{j}" in result.signals for j in chosen):
+        handles.append(Line2D([], [], color="0.4", lw=1.0, ls="--", label="reference"))
+    if handles:
+        _legend_right(ax, handles=handles)
+    quantity = "joint angle" if unit == "rad" else "joint coordinate"
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel(_ylabel(quantity, shown))
+    ax.grid(True, alpha=0.3)
+    return ax
+
+
+def plot_speed(result: Result, ax: Axes | None = None, *, label: str | None = None,
+               relative: bool = True, color=None) -> Axes:
+    """Speed |ṗ| (solid) and relative speed |ṗ − v_c| (dashed) against time.
+
+    Parameters
+    ----------
+    result : Result
+        A run with logged ``speed`` and ``speed_rel`` (m/s).
+    ax : Axes, optional
+        Axes to draw into; a new figure is created when omitted.
+    label : str, optional
+        Legend label of the speed (default ``"speed |ṗ|"``); the relative speed is labelled
+        ``"<label>, relative"``.
+    relative : bool, optional
+        Also draw the speed relative to the current (skipped when it is not logged or equals
+        the speed, i.e. without current).
+    color : optional
+        Matplotlib colour (next colour of the cycle by default).
+
+    Returns
+    -------
+    Axes
+        With one line for the speed and, when drawn, one for the relative speed.
+    """
+    ax = _axes(ax)
+    t = _signal(result, "t")
+    (line,) = ax.plot(t, _signal(result, "speed"), color=color, lw=1.2, label=label or "speed |ṗ|")
+    if relative and "speed_rel" in result.signals and not np.array_equal(
+            result.signals["speed_rel"], result.signals["speed"]):
+        ax.plot(t, _signal(result, "speed_rel"), color=line.get_color(), lw=1.0, ls="--",
+                label=f"{label}, relative" if label else "relative speed")
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("speed [m/s]")
+    ax.grid(True, alpha=0.3)
+    return ax
+
+
+def plot_torques(result: Result, ax: Axes | None = None) -> Axes:
+    """Joint actuation u_i against time (torques in N m, or forces in N for the control-oriented model).
+
+    Parameters
+    ----------
+    result : Result
+        A run with logged ``u_1 … u_{N-1}`` (or a scalar ``u``).
+    ax : Axes, optional
+        Axes to draw into; a new figure is created when omitted.
+
+    Returns
+    -------
+    Axes
+        With one line per actuator.
+    """
+    idx = _indexed(result, _TORQUE)
+    names = [f"u_{i}" for i in idx] if idx else (["u"] if "u" in result.signals else [])
+    if not names:
+        raise KeyError("result has no actuation signals u_1 …" +
+                       ("" if result.signals else " (call uwsnake.sim.logging.log_signals first)"))
+    ax = _axes(ax)
+    t = _signal(result, "t")
+    for k, name in enumerate(names):
+        ax.plot(t, _signal(result, name), color=f"C{k % 10}", lw=1.0,
+                label=f"$u_{{{name[2:]}}}$" if name != "u" else "$u$")
+    unit = result.units.get(names[0], "")
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel(_ylabel("torque" if unit == "N m" else "force" if unit == "N" else "actuation", unit))
+    _legend_right(ax)
+    ax.grid(True, alpha=0.3)
+    return ax
+
+
+# --------------------------------------------------------------------------- figures
+
+def _overview_joints(result: Result) -> list[int]:
+    """At most three joints (tail, middle, head end) so the panel stays readable."""
+    js = _indexed(result, _JOINT)
+    if len(js) <= 3:
+        return js
+    return [js[0], js[len(js) // 2], js[-1]]
+
+
+def overview_figure(result: Result) -> Figure:
+    """A 2×2 overview of one run: path, orientation, joints and speed.
+
+    Parameters
+    ----------
+    result : Result
+        A run with logged signals. The title is ``config["name"]`` (and the model, when
+        ``config["model"]`` is set).
+
+    Returns
+    -------
+    Figure
+        Four axes, in the order path, orientation, joints (tail, middle and head joints when
+        there are more than three), speed.
+    """
+    fig = Figure(figsize=(11.0, 7.5), layout="constrained")
+    ax_path, ax_th, ax_phi, ax_v = fig.subplots(2, 2).ravel()
+    plot_path(result, ax_path)
+    ax_path.set_title("(a) path of the CM", loc="left", fontsize="medium")
+    ax_path.legend(fontsize="small", loc="best")
+    plot_orientation(result, ax_th)
+    ax_th.set_title("(b) orientation", loc="left", fontsize="medium")
+    ax_th.legend(fontsize="small", loc="best")
+    plot_joints(result, ax_phi, joints=_overview_joints(result))
+    ax_phi.set_title("(c) joints", loc="left", fontsize="medium")
+    plot_speed(result, ax_v)
+    ax_v.set_title("(d) speed", loc="left", fontsize="medium")
+    ax_v.legend(fontsize="small", loc="best")
+    fig.suptitle(_title(result))
+    return fig
+
+
+def comparison_figure(results: Mapping[str, Result], title: str = "", *, snapshots: int = 4) -> Figure:
+    """Several runs side by side, as the thesis's Figures 2.6–2.13.
+
+    Parameters
+    ----------
+    results : mapping of str -> Result
+        Label (e.g. ``"complex"``, ``"control-oriented"``) to run. Each run keeps one colour
+        in all panels.
+    title : str, optional
+        Figure title.
+    snapshots : int, optional
+        Body snapshots per run in the path panel (their times are written at the heads of
+        the first run; all runs share the output grid in the usual case).
+
+    Returns
+    -------
+    Figure
+        Three axes: (a) the CM paths (wide, on top), (b) orientation θ against time (θ̄ for
+        the complex model), (c) speed |ṗ| against time, each with a legend.
+
+    Raises
+    ------
+    ValueError
+        If ``results`` is empty.
+    """
+    if not results:
+        raise ValueError("results is empty: give at least one labelled Result")
+    fig = Figure(figsize=(11.0, 8.0), layout="constrained")
+    grid = fig.add_gridspec(2, 2, height_ratios=[1.1, 1.0])
+    ax_path = fig.add_subplot(grid[0, :])
+    ax_th = fig.add_subplot(grid[1, 0])
+    ax_v = fig.add_subplot(grid[1, 1])
+    for k, (label, result) in enumerate(results.items()):
+        c = f"C{k % 10}"
+        plot_path(result, ax_path, snapshots=snapshots, label=label, color=c, times=k == 0)
+        plot_orientation(result, ax_th, label=label, head=False, color=c)
+        plot_speed(result, ax_v, label=label, relative=False, color=c)
+    ax_path.set_title("(a) path of the CM", loc="left", fontsize="medium")
+    ax_th.set_title("(b) orientation θ", loc="left", fontsize="medium")
+    ax_v.set_title("(c) speed |ṗ|", loc="left", fontsize="medium")
+    for ax in (ax_path, ax_th, ax_v):
+        ax.legend(fontsize="small", loc="best")
+    if title:
+        fig.suptitle(title)
+    return fig
+
+
+def save_figure(fig: Figure, path) -> Path:
+    """Write ``fig`` as a PNG at 120 dpi, creating missing parent directories.
+
+    Parameters
+    ----------
+    fig : Figure
+    path : str or os.PathLike
+        Output file (written as PNG whatever its suffix).
+
+    Returns
+    -------
+    Path
+        The file written.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=120, format="png")
+    return path

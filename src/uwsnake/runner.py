@@ -1,0 +1,63 @@
+"""Run a validated scenario end to end: simulate, log, compute metrics, write files and plots."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+from .io import write_summary, write_timeseries
+from .metrics import run_metrics
+from .scenarios.run import RunScenario, build_loop
+from .sim.logging import log_signals
+from .sim.simulate import Result, simulate
+
+__all__ = ["RunOutcome", "simulate_scenario", "execute_run"]
+
+
+@dataclass
+class RunOutcome:
+    """A finished run: the result, its metrics and the files written."""
+
+    result: Result
+    metrics: dict[str, Any]
+    files: list[Path] = field(default_factory=list)
+
+    @property
+    def ok(self) -> bool:
+        return self.result.ok
+
+
+def simulate_scenario(sc: RunScenario, *, progress: Callable[[float], None] | None = None,
+                      block_outputs: bool = True) -> RunOutcome:
+    """Simulate ``sc`` and compute its metrics (no files)."""
+    loop = build_loop(sc)
+    t0 = time.perf_counter()
+    result = simulate(loop, sc.duration, output_step=sc.output_step, solver=sc.solver, progress=progress)
+    wall = time.perf_counter() - t0
+    log_signals(loop, result, block_outputs=block_outputs)
+    result.config = sc.config()
+    metrics = run_metrics(result, average_from=sc.average_from, n_joints=sc.robot.n_links - 1)
+    metrics["wall_time_s"] = wall
+    return RunOutcome(result=result, metrics=metrics)
+
+
+def execute_run(sc: RunScenario, out_dir: Path, *, progress: Callable[[float], None] | None = None,
+                plots: bool = True) -> RunOutcome:
+    """Simulate ``sc`` and write ``summary.json``, ``timeseries.csv`` and figures into ``out_dir``.
+
+    Files are written also when the simulation fails; they hold what was computed.
+    """
+    out = simulate_scenario(sc, progress=progress)
+    out_dir = Path(out_dir)
+    res = out.result
+    out.files.append(write_timeseries(out_dir, res))
+    if plots and len(res.t) > 1:
+        from . import plotting
+        fig = plotting.overview_figure(res)
+        out.files.append(plotting.save_figure(fig, out_dir / "overview.png"))
+    extra = {"units": {k: v for k, v in res.units.items()}, "warnings": list(sc.warnings)}
+    out.files.insert(0, write_summary(out_dir, scenario=sc.name, status=res.status, message=res.message,
+                                      metrics=out.metrics, config=res.config, extra=extra))
+    return out

@@ -1,0 +1,228 @@
+"""A single-run scenario: robot + current + gait + joint control on one model.
+
+``RunScenario.from_dict`` validates a parsed scenario file (all units converted to SI once,
+here); ``build_loop`` turns it into the closed loop of blocks; ``config`` is the resolved
+scenario that ``summary.json`` records.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from dataclasses import dataclass, field
+from typing import Any, Mapping
+
+import numpy as np
+
+from ..control.joint import JointGains, joint_controller_for
+from ..gaits import (OffsetSchedule, SinusoidalGait, amplitude_profile, joint_amplitude_complex,
+                     joint_amplitude_control_oriented)
+from ..models import MODELS, FluidModel
+from ..params import PropulsionWarning, RobotParameters, robot_from_mapping
+from ..sim.blocks import ClosedLoop
+from ..sim.simulate import SOLVERS, SolverOptions
+from .reader import ScenarioError, TableReader
+
+__all__ = ["RunScenario", "GaitSpec", "build_loop"]
+
+_TOP_KEYS_OF_STUDIES = ("study",)
+
+
+@dataclass(frozen=True)
+class GaitSpec:
+    """The gait of a scenario, resolved to the model's joint units (rad or m)."""
+
+    profile: tuple[float, ...]
+    scaling: Any
+    amplitude: float
+    frequency: float
+    phase_shift: float
+    offset: OffsetSchedule
+    max_link_angle: float | None = None
+
+
+@dataclass(frozen=True)
+class RunScenario:
+    """A validated single-run scenario (SI units)."""
+
+    name: str
+    description: str
+    model: str
+    duration: float
+    output_step: float
+    robot: RobotParameters
+    current: tuple[float, float]
+    gait: GaitSpec
+    gains: JointGains
+    position: tuple[float, float]
+    heading: float
+    solver: SolverOptions
+    fluid: FluidModel
+    average_from: float
+    warnings: tuple[str, ...] = field(default=())
+
+    # ------------------------------------------------------------------ parsing
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any], *, name: str = "scenario") -> "RunScenario":
+        """Validate ``data`` (a parsed TOML scenario); raises :class:`ScenarioError`."""
+        top = TableReader(data)
+        name = top.string("name", name)
+        description = top.string("description", "")
+        model = top.choice("model", tuple(MODELS), "complex")
+        duration = top.number("duration", 40.0, gt=0)
+        output_step = top.number("output_step", 0.01, gt=0)
+        if output_step > duration:
+            raise ScenarioError(f"output_step = {output_step:g}: must be <= duration = {duration:g}")
+
+        robot_tab = top.table("robot")
+        caught: list[str] = []
+        with warnings.catch_warnings(record=True) as wlist:
+            warnings.simplefilter("always", PropulsionWarning)
+            try:
+                robot = robot_from_mapping(robot_tab.data)
+            except ValueError as exc:
+                raise ScenarioError(str(exc)) from None
+        caught.extend(str(w.message) for w in wlist if issubclass(w.category, PropulsionWarning))
+
+        cur = top.table("current")
+        current = tuple(cur.vector("velocity", 2, [0.0, 0.0]))
+        cur.finish()
+
+        gait = _read_gait(top.table("gait"), model, robot)
+
+        jc = top.table("joint_control")
+        try:
+            gains = JointGains(jc.number("kp", 20.0), jc.number("kd", 5.0))
+        except ValueError as exc:
+            raise ScenarioError(str(exc)) from None
+        jc.finish()
+
+        ini = top.table("initial")
+        position = tuple(ini.vector("position", 2, [0.0, 0.0]))
+        heading = ini.angle("heading", 0.0)
+        ini.finish()
+
+        sol = top.table("solver")
+        method = sol.choice("method", tuple(SOLVERS), "LSODA")
+        solver = SolverOptions(method=method, rtol=sol.number("rtol", 1e-5, gt=0, lt=1),
+                               atol=sol.number("atol", 1e-5, gt=0, lt=1),
+                               max_step=sol.number("max_step", math.inf, gt=0) if sol.has("max_step") else math.inf)
+        sol.finish()
+
+        fl = top.table("fluid")
+        fluid = FluidModel(linear_drag=fl.boolean("linear_drag", True),
+                           quadratic_drag=fl.boolean("quadratic_drag", True),
+                           fluid_torque=fl.boolean("fluid_torque", True))
+        fl.finish()
+        if model != "complex" and (not fluid.linear_drag or not fluid.quadratic_drag or not fluid.fluid_torque):
+            raise ScenarioError(f"fluid: only the complex model has switchable fluid effects (model = {model!r})")
+
+        met = top.table("metrics")
+        average_from = met.number("average_from", min(10.0, 0.25 * duration), ge=0)
+        if average_from >= duration:
+            raise ScenarioError(f"metrics.average_from = {average_from:g}: must be < duration = {duration:g}")
+        met.finish()
+        top.finish()
+        return cls(name=name, description=description, model=model, duration=duration, output_step=output_step,
+                   robot=robot, current=current, gait=gait, gains=gains, position=position, heading=heading,
+                   solver=solver, fluid=fluid, average_from=average_from, warnings=tuple(caught))
+
+    # ------------------------------------------------------------------ output
+    def config(self) -> dict[str, Any]:
+        """The resolved scenario in SI units (radians, metres, seconds)."""
+        g = self.gait
+        return {
+            "name": self.name, "description": self.description, "model": self.model,
+            "duration": self.duration, "output_step": self.output_step,
+            "robot": {k: v for k, v in self.robot.to_dict().items()},
+            "current": {"velocity": list(self.current)},
+            "gait": {"scaling": g.scaling if isinstance(g.scaling, str) else list(g.scaling),
+                     "profile": list(g.profile), "amplitude": g.amplitude,
+                     "amplitude_unit": "rad" if self.model == "complex" else "m",
+                     "max_link_angle": g.max_link_angle, "frequency": g.frequency, "phase_shift": g.phase_shift,
+                     "offset": g.offset.default,
+                     "offset_schedule": [{"start": a, "end": b, "value": v} for a, b, v in g.offset.segments]},
+            "joint_control": {"kp": self.gains.kp, "kd": self.gains.kd},
+            "initial": {"position": list(self.position), "heading": self.heading},
+            "solver": {"method": self.solver.method, "rtol": self.solver.rtol, "atol": self.solver.atol,
+                       "max_step": None if math.isinf(self.solver.max_step) else self.solver.max_step},
+            "fluid": {"linear_drag": self.fluid.linear_drag, "quadratic_drag": self.fluid.quadratic_drag,
+                      "fluid_torque": self.fluid.fluid_torque},
+            "metrics": {"average_from": self.average_from},
+        }
+
+
+def _read_gait(tab: TableReader, model: str, robot: RobotParameters) -> GaitSpec:
+    n = robot.n_links
+    scaling = tab.raw("scaling", "lateral_undulation")
+    try:
+        profile = amplitude_profile(scaling, n)
+    except ValueError as exc:
+        raise ScenarioError(str(exc)) from None
+    frequency = tab.angle("frequency", math.radians(120.0), unit="deg_s", gt=0)
+    phase_shift = tab.angle("phase_shift", math.radians(40.0), gt=0, lt=2 * math.pi)
+
+    given = [k for k in ("max_link_angle", "max_link_angle_deg", "amplitude", "amplitude_deg") if tab.has(k)]
+    if len(given) != 1:
+        raise ScenarioError(f"gait: give exactly one of max_link_angle_deg, amplitude_deg (complex) or amplitude "
+                            f"(rad for complex, m for control_oriented); got {', '.join(given) or 'none'}")
+    max_link_angle = None
+    if given[0].startswith("max_link_angle"):
+        max_link_angle = tab.angle("max_link_angle", gt=0, lt=math.pi / 2)
+        if model == "complex":
+            amplitude = joint_amplitude_complex(max_link_angle, phase_shift)                    # (2.37)
+        else:
+            amplitude = joint_amplitude_control_oriented(max_link_angle, phase_shift, robot.link_length)  # (2.43)
+    elif given[0] == "amplitude_deg":
+        if model != "complex":
+            raise ScenarioError(f"gait.amplitude_deg = {tab.data['amplitude_deg']}: the control-oriented model's "
+                                "joints are prismatic; give gait.amplitude in metres or gait.max_link_angle_deg")
+        amplitude = tab.angle("amplitude", gt=0)
+    else:
+        amplitude = tab.number("amplitude", gt=0)
+
+    unit_ok = "deg" if model == "complex" else None
+    default_offset = _read_offset_value(tab, "offset", model, amplitude, default=0.0, allow_deg=unit_ok)
+    segments = []
+    for entry in tab.tables("offset_schedule"):
+        start = entry.number("start", 0.0, ge=0)
+        end = entry.number("end", math.inf, gt=start)
+        value = _read_offset_value(entry, "value", model, amplitude, default=None, allow_deg=unit_ok,
+                                   fraction_key="amplitude_fraction")
+        if value is None:
+            raise ScenarioError(f"{entry.path}: give value, value_deg (complex) or amplitude_fraction")
+        entry.finish()
+        segments.append((start, end, value))
+    tab.finish()
+    return GaitSpec(profile=tuple(float(v) for v in profile), scaling=scaling, amplitude=float(amplitude),
+                    frequency=frequency, phase_shift=phase_shift,
+                    offset=OffsetSchedule(default=default_offset, segments=tuple(segments)),
+                    max_link_angle=max_link_angle)
+
+
+def _read_offset_value(tab: TableReader, key: str, model: str, amplitude: float, *, default, allow_deg,
+                       fraction_key: str | None = None):
+    """An offset in joint units: ``key`` (rad or m), ``key_deg`` (complex only) or a fraction of α."""
+    if not allow_deg and tab.has(f"{key}_deg"):
+        raise ScenarioError(f"{tab.key(key + '_deg')}: the control-oriented model's joint offset is a length; "
+                            f"give {tab.key(key)} in metres")
+    if fraction_key is not None and tab.has(fraction_key):
+        if tab.has(key) or tab.has(f"{key}_deg"):
+            raise ScenarioError(f"{tab.path}: give one of {key}, {key}_deg, {fraction_key}")
+        return tab.number(fraction_key) * amplitude
+    if tab.has(key) or tab.has(f"{key}_deg"):
+        return tab.angle(key) if model == "complex" else tab.number(key)
+    tab.known.extend([key, f"{key}_deg"] + ([fraction_key] if fraction_key else []))
+    return default
+
+
+def build_loop(sc: RunScenario) -> ClosedLoop:
+    """The closed loop gait -> joint control -> model of a scenario (DESIGN.md §2)."""
+    cls = MODELS[sc.model]
+    kwargs = dict(current=sc.current, position=sc.position, heading=sc.heading)
+    if sc.model == "complex":
+        kwargs["fluid"] = sc.fluid
+    model = cls(sc.robot, **kwargs)
+    g = sc.gait
+    gait = SinusoidalGait(g.amplitude, np.asarray(g.profile), g.frequency, g.phase_shift, g.offset)
+    return ClosedLoop([gait, joint_controller_for(model, sc.gains), model], name=sc.name)

@@ -71,9 +71,9 @@ def _gait_loop(model, profile="lateral_undulation", *, theta_max=CASE_2["theta_m
                omega=CASE_2["omega"], delta=CASE_2["delta"], gains=JointGains(20.0, 5.0)):
     """Gait (1.3) + feedback-linearising joint controller + model, amplitude from Prop. 2.1 / 2.2."""
     if isinstance(model, ComplexModel):
-        amp = joint_amplitude_complex(theta_max, delta)
+        amp = joint_amplitude_complex(theta_max, abs(delta))
     elif isinstance(model, ControlOrientedModel):
-        amp = joint_amplitude_control_oriented(theta_max, delta, model.params.link_length)
+        amp = joint_amplitude_control_oriented(theta_max, abs(delta), model.params.link_length)
     else:  # pragma: no cover - test helper misuse
         raise TypeError(type(model))
     gait = SinusoidalGait(amp, amplitude_profile(profile, model.n), omega, delta)

@@ -143,7 +143,10 @@ def robot_from_mapping(cfg: Mapping[str, Any]) -> RobotParameters:
     base = PRESETS[preset]
     unknown = [k for k in cfg if k not in _FIELDS]
     if unknown:
-        raise ValueError(f"robot.{unknown[0]}: unknown key; allowed are preset, {', '.join(_FIELDS)}")
+        import difflib
+        hint = difflib.get_close_matches(unknown[0], _FIELDS, n=1)
+        extra = f"; did you mean 'robot.{hint[0]}'?" if hint else ""
+        raise ValueError(f"robot.{unknown[0]}: unknown key{extra} (allowed here: preset, {', '.join(_FIELDS)})")
     if "n_links" in cfg and isinstance(cfg["n_links"], float) and cfg["n_links"].is_integer():
         cfg["n_links"] = int(cfg["n_links"])
     return base.with_(name=preset, **cfg)

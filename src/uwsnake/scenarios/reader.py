@@ -157,7 +157,9 @@ class TableReader:
     def choice(self, k: str, choices: Sequence[str], default: Any = _MISSING) -> str:
         v = self.string(k, default)
         if v not in choices:
-            hint = difflib.get_close_matches(str(v), choices, n=1)
+            lower = {c.lower(): c for c in choices}
+            hint = ([lower[str(v).lower()]] if str(v).lower() in lower
+                    else difflib.get_close_matches(str(v), choices, n=1))
             extra = f" (did you mean {hint[0]!r}?)" if hint else ""
             raise ScenarioError(f"{self.key(k)} = {_fmt(v)}: must be one of "
                                 f"{', '.join(repr(c) for c in choices)}{extra}")

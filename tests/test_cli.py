@@ -1,0 +1,127 @@
+"""The command line: exit statuses, one-line errors, files written (issue 2, item 8)."""
+
+from __future__ import annotations
+
+import csv
+import json
+import subprocess
+import sys
+
+import pytest
+
+from uwsnake.cli import main
+
+SMALL = """
+model = "control_oriented"
+duration = 2.0
+output_step = 0.05
+[gait]
+scaling = "eel_like"
+max_link_angle_deg = 20
+frequency_deg_s = 120
+phase_shift_deg = 40
+"""
+
+
+def _write(tmp_path, text, name="s.toml"):
+    p = tmp_path / name
+    p.write_text(text)
+    return str(p)
+
+
+def _one_line_error(capsys, argv, needle):
+    code = main(argv)
+    err = capsys.readouterr().err
+    assert code == 2
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert len(lines) == 1, err
+    assert "Traceback" not in err
+    assert needle in lines[0], lines[0]
+    return lines[0]
+
+
+def test_run_writes_summary_timeseries_and_plots(tmp_path, capsys):
+    out = tmp_path / "out"
+    assert main(["run", _write(tmp_path, SMALL), "--out", str(out)]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "ok" and summary["message"] == ""
+    assert summary["scenario"] == "s"
+    assert summary["config"]["gait"]["frequency"] == pytest.approx(2.0943951, rel=1e-6)  # SI: rad/s
+    with open(out / "timeseries.csv") as fh:
+        rows = list(csv.reader(fh))
+    header = rows[0]
+    for col in ["t", "p_x", "p_y", "v_x", "v_y", "theta", "theta_head"] + [f"phi_{i}" for i in range(1, 10)]:
+        assert col in header
+    assert len(rows) - 1 == 41                      # 0, 0.05, ..., 2.0
+    assert float(rows[-1][0]) == pytest.approx(2.0)
+    assert (out / "overview.png").stat().st_size > 0
+
+
+def test_set_overrides_and_is_validated(tmp_path, capsys):
+    out = tmp_path / "o"
+    src = _write(tmp_path, SMALL)
+    assert main(["run", src, "--out", str(out), "--no-plots", "--set", "current.velocity=[0.03,-0.04]",
+                 "--set", "initial.heading_deg=30", "--set", "duration=1"]) == 0
+    cfg = json.loads((out / "summary.json").read_text())["config"]
+    assert cfg["current"]["velocity"] == [0.03, -0.04]
+    assert cfg["initial"]["heading"] == pytest.approx(0.5235987756)
+    assert cfg["duration"] == 1.0
+    _one_line_error(capsys, ["run", src, "--set", "duration=-1"], "duration = -1")
+
+
+@pytest.mark.parametrize("table, line, needle", [
+    ("gait", "frequncy_deg_s = 3", "did you mean 'gait.frequency_deg_s'"),
+    ("robot", "n_link = 8", "did you mean 'robot.n_links'"),
+    ("robot", "link_mass = -1", "robot.link_mass = -1"),
+    ("current", "velocity = [1]", "current.velocity = [1]: must be a list of 2"),
+    ("joint_control", "kp = 0", "joint_control.kp = 0"),
+    ("solver", 'method = "rk45"', "did you mean 'RK45'"),
+    ("gait", 'scaling = "eel"', "gait.scaling = 'eel'"),
+    ("gait", "phase_shift_deg = 0", "gait.phase_shift_deg = 0"),
+    ("", "wrong = 1", "wrong: unknown key"),
+])
+def test_invalid_input_exits_2_with_one_line(tmp_path, capsys, table, line, needle):
+    if table == "gait":                      # TOML forbids repeating a table header
+        text = SMALL.replace("[gait]\n", "[gait]\n" + line + "\n").replace(
+            "scaling = \"eel_like\"\n", "" if line.startswith("scaling") else "scaling = \"eel_like\"\n")
+        text = text.replace("phase_shift_deg = 40\n", "" if line.startswith("phase_shift") else
+                            "phase_shift_deg = 40\n")
+    elif table:
+        text = SMALL + f"\n[{table}]\n{line}\n"
+    else:
+        text = line + "\n" + SMALL
+    _one_line_error(capsys, ["run", _write(tmp_path, text), "--out", str(tmp_path / "x")], needle)
+    assert not (tmp_path / "x").exists()          # nothing half-written
+
+
+def test_missing_scenario_and_bad_toml(tmp_path, capsys):
+    _one_line_error(capsys, ["run", "modle-comparison"], "did you mean 'model-comparison'")
+    _one_line_error(capsys, ["run", _write(tmp_path, "model = [")], "not valid TOML")
+    _one_line_error(capsys, ["run", _write(tmp_path, SMALL), "--set", "nonsense"], "KEY=VALUE")
+
+
+def test_amplitude_keys_must_match_model(tmp_path, capsys):
+    text = SMALL.replace("max_link_angle_deg = 20", "amplitude_deg = 10")
+    _one_line_error(capsys, ["run", _write(tmp_path, text)], "gait.amplitude_deg")
+    both = SMALL.replace("max_link_angle_deg = 20", "max_link_angle_deg = 20\namplitude = 0.05")
+    _one_line_error(capsys, ["run", _write(tmp_path, both)], "exactly one of")
+
+
+def test_propulsion_warning_is_not_an_error(tmp_path, capsys):
+    text = SMALL + "\n[robot]\nc_n = 4.0\nc_t = 4.45\n"
+    assert main(["run", _write(tmp_path, text), "--out", str(tmp_path / "w"), "--no-plots"]) == 0
+    assert "c_n > c_t" in capsys.readouterr().err
+
+
+def test_scenarios_lists_builtins(capsys):
+    assert main(["scenarios"]) == 0
+    out = capsys.readouterr().out
+    for name in ("model-comparison", "showcase"):
+        assert name in out
+
+
+def test_console_script_exit_status(tmp_path):
+    proc = subprocess.run([sys.executable, "-m", "uwsnake.cli", "run", str(tmp_path / "none.toml")],
+                          capture_output=True, text=True)
+    assert proc.returncode == 2
+    assert proc.stderr.count("\n") == 1 and "Traceback" not in proc.stderr

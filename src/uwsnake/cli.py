@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import sys
 from pathlib import Path
@@ -83,6 +84,52 @@ def _cmd_run(args) -> int:
     return 1
 
 
+def _cmd_analyze(args) -> int:
+    name, data = load_scenario_data(args.scenario, args.set or [])
+    if "study" in data:
+        raise ScenarioError(f"scenario = {args.scenario!r}: analyze needs a single-run scenario, not a study")
+    sc = RunScenario.from_dict(data, name=name)
+    from .analysis.report import analyze_scenario
+    from .io import jsonable
+    rep = analyze_scenario(sc)
+    if args.json:
+        print(json.dumps(jsonable(rep)))
+        return 0
+    g = rep["gait"]
+    print(f"{name}: averaging analysis of the control-oriented model (thesis Section 2.5)")
+    print(f"  gait            alpha = {100 * g['amplitude']:.3f} cm, omega = {math.degrees(g['frequency']):.4g} deg/s, "
+          f"delta = {math.degrees(g['phase_shift']):.4g} deg, phi0 = {100 * g['offset']:.3f} cm")
+    print(f"  k_delta (2.64)  {rep['k_delta']:.6g}")
+    print(f"  eigenvalues     {', '.join(f'{e:.5g}' for e in rep['eigenvalues'])} 1/s (2.59)")
+    print(f"  phi0 bound      |phi0| < {100 * rep['phi0_bound']:.4g} cm (2.60): "
+          f"{'satisfied' if rep['stable'] else 'VIOLATED'}")
+    ss = rep["steady_state"]
+    if ss is None:
+        print(f"  {rep['message']}")
+    else:
+        print(f"  steady state    v_t = {100 * ss['v_t']:.4g} cm/s, v_n = {100 * ss['v_n']:.4g} cm/s, "
+              f"v_theta = {math.degrees(ss['v_theta']):.4g} deg/s (2.61)")
+        print(f"  relative        v_t,rel = {100 * ss['v_t_rel']:.4g} cm/s, v_n,rel = {100 * ss['v_n_rel']:.4g} cm/s")
+        print(f"  headway         makes headway against a head-on current below "
+              f"{100 * rep['max_headway_current']:.4g} cm/s (2.63)")
+    print(f"  best delta      {math.degrees(rep['optimal_phase_shift']):.4g} deg (k_delta = "
+          f"{rep['k_delta_optimal']:.5g}, v_t,rel = {100 * rep['v_t_rel_at_optimal_phase_shift']:.4g} cm/s)")
+    return 0
+
+
+def _cmd_gait_map(args) -> int:
+    from .analysis.gait_map import parse_axis, run_gait_map
+    x = parse_axis(args.x, "--x")
+    y = parse_axis(args.y, "--y")
+    name, data = load_scenario_data(args.scenario, args.set or [])
+    if "study" in data:
+        raise ScenarioError(f"scenario = {args.scenario!r}: gait-map needs a single-run scenario, not a study")
+    out = Path(args.out) if args.out else Path("runs") / f"{name}-gait-map"
+    status = run_gait_map(data, name, x, y, out, simulate=args.simulate, jobs=args.jobs)
+    print(f"{name}: gait map {'ok' if status == 0 else 'with failed simulations'}; outputs in {out}/")
+    return status
+
+
 def _build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="uwsnake", description="Simulate, guide and control underwater snake robots.")
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -95,6 +142,22 @@ def _build_parser() -> argparse.ArgumentParser:
                    help="parallel simulations for studies (default: up to 2)")
     r.add_argument("--no-plots", action="store_true", help="skip figures")
     r.set_defaults(func=_cmd_run)
+    a = sub.add_parser("analyze", help="averaging-theory prediction of a scenario's gait (Section 2.5)")
+    a.add_argument("scenario")
+    a.add_argument("--set", action="append", metavar="KEY=VALUE")
+    a.add_argument("--json", action="store_true", help="print one JSON object")
+    a.set_defaults(func=_cmd_analyze)
+    gm = sub.add_parser("gait-map", help="speed map over two gait parameters (2.63), optionally simulated")
+    gm.add_argument("scenario", help="scenario giving robot, current and the fixed gait parameters")
+    gm.add_argument("--x", default="amplitude=0.02:0.09:8",
+                    help="NAME=START:STOP:N or NAME=v1,v2,..; NAME: amplitude (m), max_link_angle_deg, "
+                         "frequency_deg_s, phase_shift_deg (default amplitude=0.02:0.09:8)")
+    gm.add_argument("--y", default="frequency_deg_s=40:200:9", help="as --x (default frequency_deg_s=40:200:9)")
+    gm.add_argument("--simulate", action="store_true", help="also simulate every grid point with both models")
+    gm.add_argument("--jobs", type=int, default=max(1, min(2, os.cpu_count() or 1)))
+    gm.add_argument("--out", help="output directory (default runs/NAME-gait-map)")
+    gm.add_argument("--set", action="append", metavar="KEY=VALUE")
+    gm.set_defaults(func=_cmd_gait_map)
     s = sub.add_parser("scenarios", help="list the built-in scenarios")
     s.set_defaults(func=_cmd_scenarios)
     sh = sub.add_parser("show", help="print a scenario resolved to SI units (JSON)")

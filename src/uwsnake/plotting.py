@@ -38,6 +38,7 @@ __all__ = [
     "overview_figure",
     "comparison_figure",
     "save_figure",
+    "gait_map_figure",
 ]
 
 _JOINT = re.compile(r"^phi_(\d+)$")
@@ -447,3 +448,51 @@ def save_figure(fig: Figure, path) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=120, format="png")
     return path
+
+
+_AXIS_LABELS = {"amplitude": ("amplitude α [cm]", 100.0), "max_link_angle_deg": ("θ_max [deg]", 1.0),
+                "frequency_deg_s": ("ω [deg/s]", 1.0), "phase_shift_deg": ("δ [deg]", 1.0)}
+
+
+def gait_map_figure(x_name: str, x: np.ndarray, y_name: str, y: np.ndarray, predicted: np.ndarray,
+                    simulated: Mapping[str, np.ndarray] | None = None, *, title: str = "") -> Figure:
+    """Contour maps of the relative forward speed (cm/s) over two gait parameters.
+
+    The first panel is the averaging prediction (2.63); one more panel per simulated model, on
+    the same colour levels so the panels compare directly.
+
+    Parameters
+    ----------
+    x_name, y_name : str
+        Axis names (``amplitude`` in m, ``max_link_angle_deg``, ``frequency_deg_s``, ``phase_shift_deg``).
+    x, y : ndarray
+        Axis values as given.
+    predicted : ndarray, shape (len(y), len(x))
+        m/s.
+    simulated : mapping of model name -> ndarray, optional
+        m/s, same shape.
+    """
+    simulated = dict(simulated or {})
+    panels = [("prediction (2.63)", predicted)] + [(f"simulated, {k.replace('_', '-')}", v)
+                                                     for k, v in simulated.items()]
+    fig = Figure(figsize=(5.0 * len(panels) + 1.0, 4.2), layout="constrained")
+    axes = fig.subplots(1, len(panels), squeeze=False)[0]
+    allv = np.concatenate([np.ravel(v) for _, v in panels]) * 100.0
+    finite = allv[np.isfinite(allv)]
+    levels = np.linspace(finite.min(), finite.max(), 15) if finite.size and np.ptp(finite) > 0 else 15
+    xl, xs = _AXIS_LABELS.get(x_name, (x_name, 1.0))
+    yl, ys = _AXIS_LABELS.get(y_name, (y_name, 1.0))
+    cs = None
+    for ax, (label, z) in zip(axes, panels):
+        if len(x) > 1 and len(y) > 1:
+            cs = ax.contourf(np.asarray(x) * xs, np.asarray(y) * ys, np.asarray(z) * 100.0, levels=levels,
+                             cmap="viridis")
+            ax.contour(cs, colors="k", linewidths=0.4)
+        ax.set_xlabel(xl)
+        ax.set_ylabel(yl)
+        ax.set_title(label, loc="left", fontsize=10)
+    if cs is not None:
+        fig.colorbar(cs, ax=list(axes), label="v_t,rel [cm/s]")
+    if title:
+        fig.suptitle(title)
+    return fig

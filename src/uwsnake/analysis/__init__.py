@@ -1,0 +1,1 @@
+"""Analysis tools: averaging theory of Section 2.5."""

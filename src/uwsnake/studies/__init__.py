@@ -6,12 +6,14 @@ from pathlib import Path
 from typing import Any, Mapping
 
 from ..scenarios.reader import ScenarioError
+from .averaging import AveragingStudy, run_averaging_study
 from .model_comparison import ComparisonStudy, run_model_comparison
 
 __all__ = ["STUDIES", "resolve_study", "run_study"]
 
 #: study key -> (options class, runner)
-STUDIES = {"model_comparison": (ComparisonStudy, run_model_comparison)}
+STUDIES = {"model_comparison": (ComparisonStudy, run_model_comparison),
+           "averaging": (AveragingStudy, run_averaging_study)}
 
 
 def _entry(data: Mapping[str, Any]):

@@ -144,6 +144,7 @@ def _run_cell(args) -> dict[str, Any]:
         "amplitude": sc.gait.amplitude, "status": r.status, "message": r.message,
         "mean_speed": time_average(r.t, r["speed"], t0, t1) if r.t[-1] >= t1 else float("nan"),
         "mean_speed_rel": time_average(r.t, r["speed_rel"], t0, t1) if r.t[-1] >= t1 else float("nan"),
+        "mean_v_t_rel": time_average(r.t, r["v_t_rel"], t0, t1) if r.t[-1] >= t1 else float("nan"),
         "wall_time_s": out.metrics.get("wall_time_s", float("nan")),
         "trajectory": {k: r[k][::stride].tolist() for k in ("p_x", "p_y", "theta", "speed")} | {
             "t": r.t[::stride].tolist()},

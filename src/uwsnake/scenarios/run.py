@@ -20,7 +20,7 @@ from ..gaits import (OffsetSchedule, SinusoidalGait, amplitude_profile, joint_am
 from ..models import MODELS, FluidModel
 from ..params import PropulsionWarning, RobotParameters, robot_from_mapping
 from ..sim.blocks import ClosedLoop
-from ..sim.simulate import SOLVERS, SolverOptions
+from ..sim.simulate import BACKENDS, SOLVERS, SolverOptions
 from .reader import ScenarioError, TableReader
 
 __all__ = ["RunScenario", "GaitSpec", "build_loop"]
@@ -103,10 +103,14 @@ class RunScenario:
         ini.finish()
 
         sol = top.table("solver")
-        method = sol.choice("method", tuple(SOLVERS), "LSODA")
+        method = sol.choice("method", tuple(SOLVERS), "RK45")
+        backend = sol.choice("backend", BACKENDS, "auto")
         solver = SolverOptions(method=method, rtol=sol.number("rtol", 1e-5, gt=0, lt=1),
                                atol=sol.number("atol", 1e-5, gt=0, lt=1),
-                               max_step=sol.number("max_step", math.inf, gt=0) if sol.has("max_step") else math.inf)
+                               max_step=sol.number("max_step", math.inf, gt=0) if sol.has("max_step") else math.inf,
+                               backend=backend)
+        if backend == "compiled" and method != "RK45":
+            raise ScenarioError(f"solver.backend = 'compiled': needs solver.method = 'RK45' (got {method!r})")
         sol.finish()
 
         fl = top.table("fluid")
@@ -144,7 +148,8 @@ class RunScenario:
                      "offset_schedule": [{"start": a, "end": b, "value": v} for a, b, v in g.offset.segments]},
             "joint_control": {"kp": self.gains.kp, "kd": self.gains.kd},
             "initial": {"position": list(self.position), "heading": self.heading},
-            "solver": {"method": self.solver.method, "rtol": self.solver.rtol, "atol": self.solver.atol,
+            "solver": {"method": self.solver.method, "backend": self.solver.backend,
+                       "rtol": self.solver.rtol, "atol": self.solver.atol,
                        "max_step": None if math.isinf(self.solver.max_step) else self.solver.max_step},
             "fluid": {"linear_drag": self.fluid.linear_drag, "quadratic_drag": self.fluid.quadratic_drag,
                       "fluid_torque": self.fluid.fluid_torque},

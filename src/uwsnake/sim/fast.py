@@ -108,7 +108,7 @@ _N_PAR = 15
 
 
 # ============================================================================ kernels
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _rhs_complex(t, y, phi0, par, V, lK, Dbar, amp, phase, work, out):  # pragma: no cover - compiled
     """Closed-loop derivative of the complex model: (2.13), (2.16), (2.18) under (2.46) + (2.47)."""
     n = V.shape[0]
@@ -234,7 +234,7 @@ def _rhs_complex(t, y, phi0, par, V, lK, Dbar, amp, phase, work, out):  # pragma
     out[2 * n + 3] = sum_fy / m_tot
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _rhs_control_oriented(t, y, phi0, par, ADbar, unused1, unused2, amp, phase, work, out):  # pragma: no cover
     """Closed-loop derivative of the control-oriented model: (2.33), (2.20) under (2.45) + (2.47)."""
     k = amp.shape[0]
@@ -282,7 +282,7 @@ def _rhs_control_oriented(t, y, phi0, par, ADbar, unused1, unused2, amp, phase, 
     out[2 * k + 5] = -c_n / m * vn_rel + 2.0 * c_p / (n * m) * sum_phi * vt_rel         # (2.33h)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _rhs(kind, t, y, phi0, par, mat1, mat2, mat3, amp, phase, work, out):  # pragma: no cover
     if kind == 0:
         _rhs_complex(t, y, phi0, par, mat1, mat2, mat3, amp, phase, work, out)
@@ -290,7 +290,7 @@ def _rhs(kind, t, y, phi0, par, mat1, mat2, mat3, amp, phase, work, out):  # pra
         _rhs_control_oriented(t, y, phi0, par, mat1, mat2, mat3, amp, phase, work, out)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _rms_scaled(v, scale):  # pragma: no cover
     acc = 0.0
     for i in range(v.shape[0]):
@@ -299,7 +299,19 @@ def _rms_scaled(v, scale):  # pragma: no cover
     return math.sqrt(acc) / math.sqrt(v.shape[0])
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
+def _py_min(a, b):  # pragma: no cover
+    """Python's ``min(a, b)``: a NaN in ``a`` wins, a NaN in ``b`` is ignored."""
+    return b if b < a else a
+
+
+@njit(cache=True, error_model="numpy")
+def _py_max(a, b):  # pragma: no cover
+    """Python's ``max(a, b)``."""
+    return b if b > a else a
+
+
+@njit(cache=True, error_model="numpy")
 def _all_finite(v):  # pragma: no cover
     for i in range(v.shape[0]):
         if not math.isfinite(v[i]):
@@ -307,7 +319,7 @@ def _all_finite(v):  # pragma: no cover
     return True
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _integrate(kind, y0, seg_t, seg_phi0, t_grid, X, rtol, atol, max_step,
                par, mat1, mat2, mat3, amp, phase, y_last):  # pragma: no cover - compiled
     """Dormand–Prince 5(4) over the segments ``[seg_t[i], seg_t[i+1]]``, SciPy-RK45 step control.
@@ -338,6 +350,9 @@ def _integrate(kind, y0, seg_t, seg_phi0, t_grid, X, rtol, atol, max_step,
         t = a
         _rhs(kind, t, y, phi0, par, mat1, mat2, mat3, amp, phase, work, f)
         n_rhs += 1
+        if not _all_finite(f):      # SciPy would get a NaN initial step and never return
+            y_last[:] = y
+            return 3, filled, t, n_rhs
         # Initial step: scipy.integrate._ivp.common.select_initial_step (Hairer et al. II.4).
         interval = abs(b - a)
         for i in range(n):
@@ -348,7 +363,7 @@ def _integrate(kind, y0, seg_t, seg_phi0, t_grid, X, rtol, atol, max_step,
             h0 = 1e-6
         else:
             h0 = 0.01 * d0 / d1
-        h0 = min(h0, interval)
+        h0 = _py_min(h0, interval)
         for i in range(n):
             ytmp[i] = y[i] + h0 * f[i]
         _rhs(kind, t + h0, ytmp, phi0, par, mat1, mat2, mat3, amp, phase, work, y_new)
@@ -359,8 +374,8 @@ def _integrate(kind, y0, seg_t, seg_phi0, t_grid, X, rtol, atol, max_step,
         if d1 <= 1e-15 and d2 <= 1e-15:
             h1 = max(1e-6, h0 * 1e-3)
         else:
-            h1 = (0.01 / max(d1, d2)) ** _INIT_EXPONENT
-        h_abs = min(100.0 * h0, h1, interval, max_step)
+            h1 = (0.01 / _py_max(d1, d2)) ** _INIT_EXPONENT
+        h_abs = _py_min(_py_min(_py_min(100.0 * h0, h1), interval), max_step)
         if not math.isfinite(h_abs):
             y_last[:] = y
             return 3, filled, t, n_rhs
@@ -511,11 +526,15 @@ def supports(loop) -> bool:
     return unsupported_reason(loop) is None
 
 
+def _owned(a) -> np.ndarray:
+    """A writable C-contiguous float64 copy (read-only arrays would give numba a second signature)."""
+    return np.array(a, dtype=np.float64, order="C", copy=True)
+
+
 def _kernel_arguments(loop):
     """``(kind, par, mat1, mat2, mat3, amp, phase, gait)`` for the kernels."""
     gait = next(b for b in loop.blocks if type(b) is SinusoidalGait)
     ctrl = next(b for b in loop.blocks if type(b) is FeedbackLinearizingJointController)
-    plant = ctrl.model if ctrl.model is not None else None
     plant = next(b for b in loop.blocks if type(b) in (ComplexModel, ControlOrientedModel))
     p = plant.params
     mats = plant.mats
@@ -526,18 +545,18 @@ def _kernel_arguments(loop):
     par[2] = gait.frequency
     par[3:5] = plant.current
     # As SinusoidalGait.__post_init__ computes them.
-    amp = np.ascontiguousarray(gait.amplitude * np.asarray(gait.profile, dtype=float), dtype=np.float64)
-    phase = np.ascontiguousarray(np.arange(k) * gait.phase_shift, dtype=np.float64)
+    amp = _owned(gait.amplitude * np.asarray(gait.profile, dtype=float))
+    phase = _owned(np.arange(k) * gait.phase_shift)
     if type(plant) is ComplexModel:
         f = plant.fluid
         par[5:15] = (p.link_mass * p.l ** 2, p.link_inertia, p.c_t, p.c_n, p.c_theta_1, p.c_theta_2,
                      float(f.linear_drag), float(f.quadratic_drag), float(f.fluid_torque), p.total_mass)
-        return (_KIND_COMPLEX, par, np.ascontiguousarray(mats.V, dtype=np.float64),
-                np.ascontiguousarray(p.l * mats.K, dtype=np.float64),
-                np.ascontiguousarray(mats.D_bar, dtype=np.float64), amp, phase, gait)
+        return (_KIND_COMPLEX, par, _owned(mats.V),
+                _owned(p.l * mats.K),
+                _owned(mats.D_bar), amp, phase, gait)
     par[5:11] = (p.link_mass, p.c_t, p.c_n, p.c_p, p.lambda_1, p.lambda_2)
     dummy = np.zeros((1, 1))
-    return (_KIND_CONTROL_ORIENTED, par, np.ascontiguousarray(mats.AD_bar, dtype=np.float64),
+    return (_KIND_CONTROL_ORIENTED, par, _owned(mats.AD_bar),
             dummy, dummy, amp, phase, gait)
 
 

@@ -11,8 +11,9 @@ from scipy.integrate import BDF, DOP853, LSODA, RK23, RK45, Radau
 
 from .blocks import ClosedLoop
 
-__all__ = ["SolverOptions", "Result", "simulate", "SOLVERS"]
+__all__ = ["SolverOptions", "Result", "simulate", "SOLVERS", "BACKENDS"]
 
+BACKENDS = ("auto", "compiled", "python")
 SOLVERS = {"RK45": RK45, "RK23": RK23, "DOP853": DOP853, "LSODA": LSODA, "BDF": BDF, "Radau": Radau}
 
 
@@ -21,18 +22,27 @@ class SolverOptions:
     """How to integrate.
 
     The thesis used Matlab's ode15s/ode45 with ``rtol = atol = 1e-5``; those tolerances are
-    the default. ``LSODA`` switches between non-stiff (Adams) and stiff (BDF) methods by
-    itself, so it suits both the feedback-linearised loops and stiff PD joint loops.
+    the default. The feedback-linearised loops of Chapter 2 are not stiff, so the default
+    method is Dormand–Prince ``RK45`` (as ode45); ``LSODA`` switches between Adams and BDF by
+    itself and suits stiff loops (PD joint laws on the complex model).
+
+    ``backend``: ``"auto"`` runs loops that :mod:`uwsnake.sim.fast` supports (gait + feedback-
+    linearising joint control + either model, with RK45) on the compiled backend, everything
+    else on SciPy; ``"compiled"`` insists on the compiled backend; ``"python"`` never uses it.
+    Both backends take the same steps (same tableau, error norm and step control).
     """
 
-    method: str = "LSODA"
+    method: str = "RK45"
     rtol: float = 1e-5
     atol: float = 1e-5
     max_step: float = math.inf
+    backend: str = "auto"
 
     def __post_init__(self) -> None:
         if self.method not in SOLVERS:
             raise ValueError(f"solver.method = {self.method!r}: must be one of {', '.join(SOLVERS)}")
+        if self.backend not in BACKENDS:
+            raise ValueError(f"solver.backend = {self.backend!r}: must be one of {', '.join(BACKENDS)}")
         for key in ("rtol", "atol"):
             v = getattr(self, key)
             if not (isinstance(v, (int, float)) and 0 < v < 1):
@@ -119,6 +129,18 @@ def simulate(loop: ClosedLoop, t_final: float, *, t_start: float = 0.0, output_s
         raise ValueError(f"duration = {t_final - t_start!r}: must be > 0")
     if not (0 < output_step <= t_final - t_start):
         raise ValueError(f"output_step = {output_step!r}: must be > 0 and <= the duration")
+    if solver.backend != "python":
+        from . import fast
+        reason = fast.unsupported_reason(loop)
+        if solver.method != "RK45":
+            reason = f"solver.method = {solver.method!r} (the compiled backend implements RK45)"
+        if reason is None:
+            res = fast.simulate_fast(loop, t_final, t_start=t_start, output_step=output_step, solver=solver, x0=x0)
+            if progress is not None:
+                progress(1.0)
+            return res
+        if solver.backend == "compiled":
+            raise ValueError(f"solver.backend = 'compiled': not available for this run: {reason}")
     x = np.array(loop.initial_state() if x0 is None else x0, dtype=float)
     names = loop.state_names
     n_out = int(math.floor((t_final - t_start) / output_step + 1e-9)) + 1
@@ -140,7 +162,17 @@ def simulate(loop: ClosedLoop, t_final: float, *, t_start: float = 0.0, output_s
         if not np.all(np.isfinite(x)):
             raise _Stop(f"initial state {_bad(names, x)} is not finite")
         for a, b in zip(bps[:-1], bps[1:]):
-            ode = cls(fun, a, x, b, rtol=solver.rtol, atol=solver.atol, max_step=solver.max_step)
+            # Inside a segment the blocks see times < b: a switch at b belongs to the next segment.
+            b_minus = float(np.nextafter(b, -np.inf))
+
+            def seg_fun(t, y, _b=b_minus):
+                return fun(t if t < _b else _b, y)
+
+            f0 = seg_fun(a, x)
+            if not np.all(np.isfinite(f0)):
+                raise _Stop(f"solver {solver.method} failed at t = {a:.6g} s: the derivative of "
+                            f"{_bad(names, f0)} is not finite, so no step can be chosen")
+            ode = cls(seg_fun, a, x, b, rtol=solver.rtol, atol=solver.atol, max_step=solver.max_step)
             while ode.status == "running":
                 msg = ode.step()
                 if ode.status == "failed":

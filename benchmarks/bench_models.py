@@ -95,7 +95,7 @@ def main(argv=None) -> None:
     for kind in ("complex", "control_oriented"):
         loop = case2_loop(kind)
         for method in ("RK45", "LSODA"):
-            solver = SolverOptions(method=method, rtol=TOL, atol=TOL)
+            solver = SolverOptions(method=method, rtol=TOL, atol=TOL, backend="python")
             wall, res = best_of(lambda: simulate(loop, T_FINAL, solver=solver), args.repeat)
             rows.append((kind, f"reference {method}", wall, res))
         if fast.supports(loop):

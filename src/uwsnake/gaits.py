@@ -22,6 +22,7 @@ __all__ = [
     "SinusoidalGait",
     "joint_amplitude_complex",
     "joint_amplitude_control_oriented",
+    "OffsetInputGait",
 ]
 
 #: Named amplitude profiles g(i), i = 1..N-1.
@@ -150,3 +151,28 @@ class SinusoidalGait(AbstractBlock):
 
     def breakpoints(self, t0: float, t1: float) -> list[float]:
         return [s for s in self.offset.switch_times() if t0 < s < t1]
+
+
+class OffsetInputGait(SinusoidalGait):
+    """The gait (3.7) with the joint offset φ0 and its derivatives read from signals.
+
+    Inputs ``phi0``, ``dphi0``, ``ddphi0`` (from an orientation controller through a reference
+    filter); outputs as :class:`SinusoidalGait`, with ``φ̇_ref`` and ``φ̈_ref`` including φ̇0, φ̈0.
+    """
+
+    input_names = ("phi0", "dphi0", "ddphi0")
+    feedthrough = True
+
+    def outputs(self, t: float, x: np.ndarray, u: Mapping[str, Any]) -> dict[str, Any]:
+        arg = self.frequency * t + self._phase
+        s = self._amp * np.sin(arg)
+        w = self.frequency
+        return {"phi_ref": s + u["phi0"],
+                "dphi_ref": self._amp * w * np.cos(arg) + u["dphi0"],
+                "ddphi_ref": -(w * w) * s + u["ddphi0"]}
+
+    def references(self, t: np.ndarray) -> np.ndarray:
+        raise NotImplementedError("OffsetInputGait references depend on the loop; read them from the Result")
+
+    def breakpoints(self, t0: float, t1: float) -> list[float]:
+        return []

@@ -7,7 +7,7 @@ from scipy.integrate import trapezoid
 
 from .sim.simulate import Result
 
-__all__ = ["time_average", "run_metrics"]
+__all__ = ["time_average", "run_metrics", "path_following_metrics"]
 
 
 def time_average(t: np.ndarray, y: np.ndarray, t0: float, t1: float | None = None) -> float:
@@ -47,3 +47,37 @@ def run_metrics(result: Result, *, average_from: float, n_joints: int) -> dict[s
         m["joint_error_rms"] = float(np.sqrt(np.mean(err[mask] ** 2))) if mask.any() else float("nan")
     m["rhs_evaluations"] = result.n_rhs
     return m
+
+
+def path_following_metrics(result: Result, *, path_angle: float, current, settle_fraction: float = 0.25,
+                           ) -> dict[str, float]:
+    """Cross-track statistics and crab angles over the last ``settle_fraction`` of the run.
+
+    ``crab_angle_achieved`` is the time mean of θ − γ (γ the path angle); ``crab_angle_predicted``
+    is (3.15) with the mean measured forward speed through the water over the same window and
+    the current component across the path.
+    """
+    import math
+
+    from .guidance.ilos import crab_angle
+    t = result.t
+    if len(t) < 2 or "cross_track_error" not in result.signals:
+        return {}
+    t0 = t[-1] - settle_fraction * (t[-1] - t[0])
+    mask = t >= t0
+    e = result["cross_track_error"][mask]
+    c, s = math.cos(path_angle), math.sin(path_angle)
+    v_cross = -s * current[0] + c * current[1]
+    v_rel = time_average(t, result["speed_forward_rel"], t0)
+    out = {"settle_window_start": float(t0),
+           "cross_track_error_mean": time_average(t, result["cross_track_error"], t0),
+           "cross_track_error_rms": float(np.sqrt(time_average(t, result["cross_track_error"] ** 2, t0))),
+           "cross_track_error_max_abs": float(np.max(np.abs(e))),
+           "cross_track_error_final": float(result["cross_track_error"][-1]),
+           "crab_angle_achieved": time_average(t, result["theta"] - path_angle, t0),
+           "forward_speed_rel_mean": v_rel}
+    try:
+        out["crab_angle_predicted"] = crab_angle(v_rel, v_cross)
+    except ValueError:
+        out["crab_angle_predicted"] = float("nan")
+    return out

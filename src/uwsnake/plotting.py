@@ -39,6 +39,7 @@ __all__ = [
     "comparison_figure",
     "save_figure",
     "gait_map_figure",
+    "path_following_figure",
 ]
 
 _JOINT = re.compile(r"^phi_(\d+)$")
@@ -495,4 +496,60 @@ def gait_map_figure(x_name: str, x: np.ndarray, y_name: str, y: np.ndarray, pred
         fig.colorbar(cs, ax=list(axes), label="v_t,rel [cm/s]")
     if title:
         fig.suptitle(title)
+    return fig
+
+
+def path_following_figure(result: Result, metrics: Mapping[str, float] | None = None) -> Figure:
+    """The panels of Figs. 3.4 / 3.6: path, φ0, θ with θ_ref and θ_eq, relative normal velocity.
+
+    ``metrics`` may hold ``crab_angle_predicted`` (θ_eq relative to the path) and the path angle is
+    read from ``result.config["guidance"]["path"]["direction"]``.
+    """
+    metrics = dict(metrics or {})
+    cfg = result.config or {}
+    guid = cfg.get("guidance", {})
+    path = guid.get("path", {"point": [0.0, 0.0], "direction": 0.0})
+    gamma = float(path.get("direction", 0.0))
+    eps = float(cfg.get("control", {}).get("epsilon", 0.0) or 0.0)
+    fig = Figure(figsize=(11, 7.5), layout="constrained")
+    (a, b), (c, d) = fig.subplots(2, 2)
+    t = result.t
+    px, py = _signal(result, "p_x"), _signal(result, "p_y")
+    a.plot(px, py, lw=1.0, label="CM")
+    if "guidance_position_1" in result.signals and eps != 0.0:
+        a.plot(result["guidance_position_1"], result["guidance_position_2"], lw=1.0, label="controlled point (3.2)")
+    p0 = np.asarray(path.get("point", [0.0, 0.0]), dtype=float)
+    along = np.array([np.min((px - p0[0]) * np.cos(gamma) + (py - p0[1]) * np.sin(gamma)) - 1.0,
+                      np.max((px - p0[0]) * np.cos(gamma) + (py - p0[1]) * np.sin(gamma)) + 1.0])
+    a.plot(p0[0] + along * np.cos(gamma), p0[1] + along * np.sin(gamma), "k--", lw=0.8, label="path")
+    a.set_aspect("equal", adjustable="datalim")
+    a.set_xlabel("x [m]")
+    a.set_ylabel("y [m]")
+    a.set_title("(a) path", loc="left")
+    a.legend(fontsize=8)
+    joint_unit = result.units.get("phi_1", "rad")
+    scale, unit = _angle_scale(joint_unit) if joint_unit == "rad" else (100.0, "cm")
+    if "phi0" in result.signals:
+        b.plot(t, result["phi0"] * scale, lw=1.0)
+    b.set_xlabel("time [s]")
+    b.set_ylabel(f"φ0 [{unit}]")
+    b.set_title("(b) joint offset φ0", loc="left")
+    deg = 180.0 / np.pi
+    c.plot(t, _signal(result, "theta") * deg, lw=0.8, label="θ")
+    if "theta_ref" in result.signals:
+        c.plot(t, result["theta_ref"] * deg, lw=1.2, label="θ_ref")
+    if "crab_angle_predicted" in metrics and np.isfinite(metrics["crab_angle_predicted"]):
+        c.axhline((gamma + metrics["crab_angle_predicted"]) * deg, color="k", ls="--", lw=0.8, label="θ_eq (3.15)")
+    c.set_xlabel("time [s]")
+    c.set_ylabel("orientation [deg]")
+    c.set_title("(c) orientation", loc="left")
+    c.legend(fontsize=8)
+    vn = _signal(result, "v_n_rel") + eps * _signal(result, "theta_dot")
+    d.plot(t, vn * 100.0, lw=0.8)
+    d.set_xlabel("time [s]")
+    d.set_ylabel("v̄_n,rel [cm/s]" if eps else "v_n,rel [cm/s]")
+    d.set_title("(d) relative normal velocity" + (" of the controlled point" if eps else ""), loc="left")
+    for ax in (a, b, c, d):
+        ax.grid(alpha=0.3)
+    fig.suptitle(_title(result))
     return fig

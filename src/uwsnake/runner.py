@@ -8,7 +8,7 @@ from pathlib import Path
 from typing import Any, Callable
 
 from .io import write_summary, write_timeseries
-from .metrics import run_metrics
+from .metrics import path_following_metrics, run_metrics
 from .scenarios.run import RunScenario, build_loop
 from .sim.logging import log_signals
 from .sim.simulate import Result, simulate
@@ -39,6 +39,8 @@ def simulate_scenario(sc: RunScenario, *, progress: Callable[[float], None] | No
     log_signals(loop, result, block_outputs=block_outputs)
     result.config = sc.config()
     metrics = run_metrics(result, average_from=sc.average_from, n_joints=sc.robot.n_links - 1)
+    if sc.guidance is not None:
+        metrics.update(path_following_metrics(result, path_angle=sc.guidance.direction, current=sc.current))
     metrics["wall_time_s"] = wall
     return RunOutcome(result=result, metrics=metrics)
 
@@ -57,6 +59,9 @@ def execute_run(sc: RunScenario, out_dir: Path, *, progress: Callable[[float], N
         from . import plotting
         fig = plotting.overview_figure(res)
         out.files.append(plotting.save_figure(fig, out_dir / "overview.png"))
+        if sc.guidance is not None:
+            fig = plotting.path_following_figure(res, out.metrics)
+            out.files.append(plotting.save_figure(fig, out_dir / "path_following.png"))
     extra = {"units": {k: v for k, v in res.units.items()}, "warnings": list(sc.warnings)}
     out.files.insert(0, write_summary(out_dir, scenario=sc.name, status=res.status, message=res.message,
                                       metrics=out.metrics, config=res.config, extra=extra))

@@ -68,6 +68,22 @@ class AbstractRobotModel(AbstractBlock):
         """Joint coordinates and their rates, ``(phi, phi_dot)``, shape (..., N-1)."""
 
     @abstractmethod
+    def orientation(self, x: np.ndarray) -> float:
+        """θ̄ (complex, Def. 3) or θ (control-oriented, Def. 6), rad."""
+
+    @abstractmethod
+    def heading(self, x: np.ndarray) -> float:
+        """θ_N (Def. 4), rad."""
+
+    @abstractmethod
+    def cm_position(self, x: np.ndarray) -> np.ndarray:
+        """CM position, m."""
+
+    @abstractmethod
+    def cm_velocity(self, x: np.ndarray) -> np.ndarray:
+        """CM velocity in the inertial frame, m/s."""
+
+    @abstractmethod
     def kinematic_signals(self, X: np.ndarray) -> dict[str, np.ndarray]:
         """Derived signals for states ``X`` of shape (T, n_states), each of shape (T,) or (T, k)."""
 

@@ -145,6 +145,22 @@ class ComplexModel(AbstractRobotModel):
         theta, p, _, _ = self.split(x)
         return np.column_stack([-self._lKT @ np.cos(theta) + p[0], -self._lKT @ np.sin(theta) + p[1]])
 
+    def orientation(self, x: np.ndarray) -> float:
+        """Average orientation θ̄ (2.3), rad."""
+        return float(np.mean(x[:self.n]))
+
+    def heading(self, x: np.ndarray) -> float:
+        """Heading θ_N (Def. 4), rad."""
+        return float(x[self.n - 1])
+
+    def cm_position(self, x: np.ndarray) -> np.ndarray:
+        """CM position p (2.2), m."""
+        return x[self.n:self.n + 2]
+
+    def cm_velocity(self, x: np.ndarray) -> np.ndarray:
+        """CM velocity ṗ, m/s."""
+        return x[2 * self.n + 2:]
+
     def link_angles(self, x: np.ndarray) -> np.ndarray:
         """Link angles θ, rad."""
         return self.split(x)[0]

@@ -92,6 +92,24 @@ class ControlOrientedModel(AbstractRobotModel):
         return out
 
     # ----------------------------------------------------------------- signals
+    def orientation(self, x: np.ndarray) -> float:
+        """Orientation θ (Def. 6), rad; also the heading."""
+        return float(x[self.n - 1])
+
+    heading = orientation
+
+    def cm_position(self, x: np.ndarray) -> np.ndarray:
+        """CM position, m."""
+        k = self.n - 1
+        return x[k + 1:k + 3]
+
+    def cm_velocity(self, x: np.ndarray) -> np.ndarray:
+        """CM velocity in the inertial frame (2.33c, d), m/s."""
+        k = self.n - 1
+        th, vt, vn = x[k], x[2 * k + 4], x[2 * k + 5]
+        c, s = np.cos(th), np.sin(th)
+        return np.array([vt * c - vn * s, vt * s + vn * c])
+
     def joint_coordinates(self, x: np.ndarray):
         """Joint coordinates φ (m) and rates v_φ (m/s)."""
         phi, _, _, v_phi, _, _, _ = self.split(x)

@@ -21,6 +21,7 @@ from ..models import MODELS, FluidModel
 from ..params import PropulsionWarning, RobotParameters, robot_from_mapping
 from ..sim.blocks import ClosedLoop
 from ..sim.simulate import BACKENDS, SOLVERS, SolverOptions
+from .guidance import ILOSSpec, OrientationControlSpec, read_guidance, read_orientation_control
 from .reader import ScenarioError, TableReader
 
 __all__ = ["RunScenario", "GaitSpec", "build_loop"]
@@ -60,6 +61,8 @@ class RunScenario:
     fluid: FluidModel
     average_from: float
     warnings: tuple[str, ...] = field(default=())
+    guidance: ILOSSpec | None = None
+    control: OrientationControlSpec | None = None
 
     # ------------------------------------------------------------------ parsing
     @classmethod
@@ -121,6 +124,19 @@ class RunScenario:
         if model != "complex" and (not fluid.linear_drag or not fluid.quadratic_drag or not fluid.fluid_torque):
             raise ScenarioError(f"fluid: only the complex model has switchable fluid effects (model = {model!r})")
 
+        guidance = read_guidance(top.table("guidance"))
+        ctab = top.table("control")
+        control = None
+        if guidance is not None:
+            control = read_orientation_control(ctab, model, robot)
+            if gait.offset.default != 0.0 or gait.offset.segments:
+                raise ScenarioError("gait.offset / gait.offset_schedule: with [guidance] the orientation controller "
+                                    "sets the joint offset; remove them")
+        elif ctab.data:
+            raise ScenarioError("control: a [control] table needs a [guidance] table (kind = \"integral_los\")")
+        if guidance is not None:
+            caught.extend(_hopeless(model, robot, gait, current))
+
         met = top.table("metrics")
         average_from = met.number("average_from", min(10.0, 0.25 * duration), ge=0)
         if average_from >= duration:
@@ -129,7 +145,8 @@ class RunScenario:
         top.finish()
         return cls(name=name, description=description, model=model, duration=duration, output_step=output_step,
                    robot=robot, current=current, gait=gait, gains=gains, position=position, heading=heading,
-                   solver=solver, fluid=fluid, average_from=average_from, warnings=tuple(caught))
+                   solver=solver, fluid=fluid, average_from=average_from, warnings=tuple(caught),
+                   guidance=guidance, control=control)
 
     # ------------------------------------------------------------------ output
     def config(self) -> dict[str, Any]:
@@ -154,6 +171,8 @@ class RunScenario:
             "fluid": {"linear_drag": self.fluid.linear_drag, "quadratic_drag": self.fluid.quadratic_drag,
                       "fluid_torque": self.fluid.fluid_torque},
             "metrics": {"average_from": self.average_from},
+            **({"guidance": self.guidance.config()} if self.guidance else {}),
+            **({"control": self.control.config()} if self.control else {}),
         }
 
 
@@ -229,5 +248,58 @@ def build_loop(sc: RunScenario) -> ClosedLoop:
         kwargs["fluid"] = sc.fluid
     model = cls(sc.robot, **kwargs)
     g = sc.gait
-    gait = SinusoidalGait(g.amplitude, np.asarray(g.profile), g.frequency, g.phase_shift, g.offset)
-    return ClosedLoop([gait, joint_controller_for(model, sc.gains), model], name=sc.name)
+    if sc.guidance is None:
+        gait = SinusoidalGait(g.amplitude, np.asarray(g.profile), g.frequency, g.phase_shift, g.offset)
+        return ClosedLoop([gait, joint_controller_for(model, sc.gains), model], name=sc.name)
+    return ClosedLoop(_ilos_blocks(sc, model) + [joint_controller_for(model, sc.gains), model], name=sc.name)
+
+
+def _ilos_blocks(sc: RunScenario, model) -> list:
+    """Sensors -> integral LOS (3.10) -> θ_ref filter (3.13) -> orientation controller (3.11) -> φ0 shaping -> gait."""
+    from ..control.filters import SaturatedLowPass, ThirdOrderReferenceFilter
+    from ..control.orientation import ModelBasedOrientationController
+    from ..gaits import OffsetInputGait
+    from ..guidance import IntegralLOSGuidance, StraightLine
+    from ..sensors import IdealSensors
+    gs, cs, g = sc.guidance, sc.control, sc.gait
+    blocks = [
+        IdealSensors(model, epsilon=cs.epsilon, speed=cs.speed_measurement),
+        IntegralLOSGuidance(StraightLine(gs.point, gs.direction), lookahead=gs.lookahead,
+                            integral_gain=gs.integral_gain),
+        ThirdOrderReferenceFilter("theta_ref_filter", input="theta_ref_cmd",
+                                  outputs=("theta_ref", "dtheta_ref", "ddtheta_ref"), omega=cs.reference_omega,
+                                  zeta=cs.reference_zeta, x0=sc.heading),
+        ModelBasedOrientationController(k_theta=cs.k_theta, lambda_1=cs.lambda_1, lambda_2=cs.lambda_2,
+                                        amplitude=g.amplitude, profile=g.profile, frequency=g.frequency,
+                                        phase_shift=g.phase_shift, start_time=cs.start_time,
+                                        min_speed=cs.min_speed, speed_scale=cs.speed_scale),
+    ]
+    outs = ("phi0", "dphi0", "ddphi0")
+    if cs.offset_filter == "reference":
+        shaper = ThirdOrderReferenceFilter("offset_filter", input="phi0_cmd", outputs=outs, omega=cs.offset_omega,
+                                           zeta=cs.offset_zeta)
+        if math.isfinite(cs.offset_limit):
+            raise ScenarioError("control.offset_filter.limit: saturation is only available with kind = \"low_pass\"")
+    else:
+        shaper = SaturatedLowPass("offset_filter", input="phi0_cmd", outputs=outs, limit=cs.offset_limit,
+                                  cutoff_hz=cs.offset_cutoff_hz)
+    gait = OffsetInputGait(g.amplitude, np.asarray(g.profile), g.frequency, g.phase_shift)
+    return blocks + [shaper, gait]
+
+
+def _hopeless(model: str, robot: RobotParameters, gait: GaitSpec, current) -> list[str]:
+    """Assumption 9: warn when the averaged relative forward speed (2.63) cannot beat the current."""
+    from ..analysis.averaging import relative_forward_speed
+    if model == "control_oriented":
+        amp = gait.amplitude
+    else:
+        th = gait.max_link_angle if gait.max_link_angle is not None else gait.amplitude / (
+            2.0 * math.sin(gait.phase_shift / 2.0))
+        amp = joint_amplitude_control_oriented(th, gait.phase_shift, robot.link_length)
+    v = float(relative_forward_speed(robot, amplitude=amp, frequency=gait.frequency, profile=gait.profile,
+                                     phase_shift=gait.phase_shift))
+    vc = math.hypot(*current)
+    if vc >= v:
+        return [f"current.velocity: |v_c| = {vc:.4g} m/s is not below the gait's averaged relative forward speed "
+                f"{v:.4g} m/s (2.63); Assumption 9 fails and the robot cannot be expected to hold the path"]
+    return []

@@ -39,6 +39,15 @@ def log_signals(loop: ClosedLoop, result: Result, *, block_outputs: bool = True)
     for i in range(phi.shape[1]):
         sig[f"phi_dot_{i + 1}"] = dphi[:, i]
         units[f"phi_dot_{i + 1}"] = ju + "/s"
+    for b in loop.blocks:                      # states of the other blocks (integrators, filters)
+        if b is plant or not b.state_names:
+            continue
+        Xb = result.states[:, loop.state_slice(b.name)]
+        for i, sname in enumerate(b.state_names):
+            key = sname if sname not in sig and sum(sname in o.state_names for o in loop.blocks) == 1 \
+                else f"{b.name}_{sname}"
+            sig[key] = Xb[:, i]
+            units[key] = ""
     links = np.array([plant.link_positions(x) for x in Xp]).reshape(len(result.t), plant.n, 2)
     for i in range(plant.n):
         sig[f"link_x_{i + 1}"] = links[:, i, 0]

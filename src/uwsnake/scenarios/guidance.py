@@ -1,0 +1,127 @@
+"""The ``[guidance]`` and ``[control]`` tables of a scenario (Chapter 3: integral LOS).
+
+Model-dependent defaults follow the thesis: on the control-oriented model the stack of
+Section 3.5 (shifted point ε of (3.3), v_t,rel measured, third-order filters (3.13) for θ_ref and
+φ0); on the complex model the stack of Section 3.6.2 (ε = 0, θ̄, v_t,rel approximated by the
+relative speed, φ0 saturated at ±20° and low-pass filtered at 1.25 Hz).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+from ..params import RobotParameters
+from ..sensors import SPEED_MEASUREMENTS
+from .reader import ScenarioError, TableReader
+
+__all__ = ["ILOSSpec", "OrientationControlSpec", "read_guidance", "read_orientation_control", "epsilon_3_3"]
+
+
+def epsilon_3_3(robot: RobotParameters) -> float:
+    """ε of (3.3): ``−2(N−1) c_p / (N m λ2)``, m (−0.343 m for Mamba)."""
+    n = robot.n_links
+    return -2.0 * (n - 1) * robot.c_p / (n * robot.link_mass * robot.lambda_2)
+
+
+@dataclass(frozen=True)
+class ILOSSpec:
+    """``[guidance] kind = "integral_los"``."""
+
+    point: tuple[float, float]
+    direction: float
+    lookahead: float
+    integral_gain: float
+    v_min: float | None
+    v_max: float | None
+    v_c_max: float | None
+
+    def config(self) -> dict[str, Any]:
+        return {"kind": "integral_los", "path": {"kind": "line", "point": list(self.point),
+                                                 "direction": self.direction},
+                "lookahead": self.lookahead, "integral_gain": self.integral_gain,
+                "v_min": self.v_min, "v_max": self.v_max, "v_c_max": self.v_c_max}
+
+
+@dataclass(frozen=True)
+class OrientationControlSpec:
+    """``[control]`` for the model-based orientation controller (3.11)."""
+
+    k_theta: float
+    lambda_1: float
+    lambda_2: float
+    epsilon: float
+    speed_measurement: str
+    speed_scale: float
+    start_time: float
+    min_speed: float
+    reference_omega: float
+    reference_zeta: float
+    offset_filter: str
+    offset_omega: float
+    offset_zeta: float
+    offset_limit: float
+    offset_cutoff_hz: float
+
+    def config(self) -> dict[str, Any]:
+        return {"kind": "model_based_orientation", **{k: (None if isinstance(v, float) and math.isinf(v) else v)
+                                                      for k, v in self.__dict__.items()}}
+
+
+def read_guidance(tab: TableReader) -> ILOSSpec | None:
+    if not tab.data:
+        tab.finish()
+        return None
+    tab.choice("kind", ("integral_los",))
+    path = tab.table("path")
+    path.choice("kind", ("line",), "line")
+    point = tuple(path.vector("point", 2, [0.0, 0.0]))
+    direction = path.angle("direction", 0.0)
+    path.finish()
+    lookahead = tab.number("lookahead", gt=0)
+    integral_gain = tab.number("integral_gain", gt=0)
+    v_min = tab.number("v_min", None, gt=0)
+    v_max = tab.number("v_max", None, gt=0)
+    v_c_max = tab.number("v_c_max", None, ge=0)
+    if v_min is not None and v_max is not None and v_max < v_min:
+        raise ScenarioError(f"guidance.v_max = {v_max:g}: must be >= guidance.v_min = {v_min:g}")
+    tab.finish()
+    return ILOSSpec(point=point, direction=direction, lookahead=lookahead, integral_gain=integral_gain,
+                    v_min=v_min, v_max=v_max, v_c_max=v_c_max)
+
+
+def read_orientation_control(tab: TableReader, model: str, robot: RobotParameters) -> OrientationControlSpec:
+    complex_ = model == "complex"
+    tab.choice("kind", ("model_based_orientation",), "model_based_orientation")
+    k_theta = tab.number("k_theta", 0.5, gt=0)
+    lambda_1 = tab.number("lambda_1", robot.lambda_1, ge=0)
+    lambda_2 = tab.number("lambda_2", robot.lambda_2, gt=0)
+    epsilon = tab.number("epsilon", 0.0 if complex_ else epsilon_3_3(robot))
+    speed = tab.choice("speed_measurement", SPEED_MEASUREMENTS, "relative_speed" if complex_ else "v_t_rel")
+    speed_scale = tab.number("speed_scale", 1.0, gt=0)
+    start_time = tab.number("start_time", 2.0, ge=0)
+    min_speed = tab.number("min_speed", 0.005, gt=0)
+    ref = tab.table("reference_filter")
+    r_omega = ref.number("omega", 2 * math.pi if complex_ else math.pi / 2, gt=0)
+    r_zeta = ref.number("zeta", 1.0, gt=0)
+    ref.finish()
+    off = tab.table("offset_filter")
+    kind = off.choice("kind", ("reference", "low_pass"), "low_pass" if complex_ else "reference")
+    o_omega = off.number("omega", math.pi / 2, gt=0)
+    o_zeta = off.number("zeta", 1.0, gt=0)
+    if complex_:
+        limit = off.angle("limit", math.radians(20.0), gt=0)
+    else:
+        limit = off.number("limit", math.inf, gt=0)
+        if off.has("limit_deg"):
+            raise ScenarioError("control.offset_filter.limit_deg: the control-oriented model's offset is a length; "
+                                "give control.offset_filter.limit in metres")
+    cutoff = off.number("cutoff_hz", 1.25, gt=0)
+    off.finish()
+    tab.finish()
+    return OrientationControlSpec(k_theta=k_theta, lambda_1=lambda_1, lambda_2=lambda_2, epsilon=epsilon,
+                                  speed_measurement=speed, speed_scale=speed_scale, start_time=start_time,
+                                  min_speed=min_speed, reference_omega=r_omega, reference_zeta=r_zeta,
+                                  offset_filter=kind, offset_omega=o_omega, offset_zeta=o_zeta, offset_limit=limit,
+                                  offset_cutoff_hz=cutoff)

@@ -130,6 +130,32 @@ def _cmd_gait_map(args) -> int:
     return status
 
 
+def _cmd_check_ilos(args) -> int:
+    name, data = load_scenario_data(args.scenario, args.set or [])
+    if "study" in data:
+        raise ScenarioError(f"scenario = {args.scenario!r}: check-ilos needs a single-run scenario, not a study")
+    from .analysis.ilos_check import check_ilos
+    from .io import jsonable
+    rep = check_ilos(RunScenario.from_dict(data, name=name))
+    if args.json:
+        print(json.dumps(jsonable(rep)))
+        return 0
+    print(f"{name}: Theorem 3.1 (integral LOS) with V_min = {100 * rep['v_min']:.4g} cm/s, V_max = "
+          f"{100 * rep['v_max']:.4g} cm/s ({rep['speed_source']}), V_c,max = {100 * rep['v_c_max']:.4g} cm/s")
+    print(f"  (3.14b) 0 < sigma < V_min - V_c,max = {100 * rep['sigma_max']:.4g} cm/s: sigma = "
+          f"{100 * rep['sigma']:.4g} cm/s {'ok' if rep['sigma_ok'] else 'VIOLATED'}")
+    dm = rep["delta_min"]
+    print(f"  (3.14a) Delta > {dm:.4g} m: Delta = {rep['lookahead']:.4g} m {'ok' if rep['delta_ok'] else 'VIOLATED'}"
+          + ("" if math.isfinite(dm) else " (no finite bound: sigma violates (3.14b))"))
+    print(f"  Assumption 9 (V_min > V_c,max): {'ok' if rep['assumption_9'] else 'VIOLATED'}")
+    if rep["crab_angle"] is not None:
+        print(f"  crab angle (3.15): {math.degrees(rep['crab_angle']):.4g} deg relative to the path; "
+              f"y_int equilibrium (3.17): {rep['y_int_equilibrium']:.4g} m")
+    print(f"  conditions {'hold' if rep['conditions_hold'] else 'do not hold'} "
+          "(they are sufficient, not necessary)")
+    return 0
+
+
 def _build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="uwsnake", description="Simulate, guide and control underwater snake robots.")
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -158,6 +184,11 @@ def _build_parser() -> argparse.ArgumentParser:
     gm.add_argument("--out", help="output directory (default runs/NAME-gait-map)")
     gm.add_argument("--set", action="append", metavar="KEY=VALUE")
     gm.set_defaults(func=_cmd_gait_map)
+    ci = sub.add_parser("check-ilos", help="check the gains against Theorem 3.1 (3.14) and predict the crab angle")
+    ci.add_argument("scenario")
+    ci.add_argument("--set", action="append", metavar="KEY=VALUE")
+    ci.add_argument("--json", action="store_true", help="print one JSON object")
+    ci.set_defaults(func=_cmd_check_ilos)
     s = sub.add_parser("scenarios", help="list the built-in scenarios")
     s.set_defaults(func=_cmd_scenarios)
     sh = sub.add_parser("show", help="print a scenario resolved to SI units (JSON)")

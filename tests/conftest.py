@@ -18,6 +18,11 @@ from uwsnake.models import ComplexModel, ControlOrientedModel
 from uwsnake.params import PRESETS
 from uwsnake.sim import AbstractBlock, ClosedLoop, SolverOptions
 
+try:  # the optional compiled backend of the standard gait loop
+    from uwsnake.sim.fast import NUMBA_AVAILABLE
+except ImportError:  # pragma: no cover
+    NUMBA_AVAILABLE = False
+
 #: Case 2 of Table 2.4: theta_max = 20 deg, omega = 120 deg/s, delta = 40 deg (= 2 pi / (N - 1) for N = 10).
 CASE_2 = {"theta_max": math.radians(20.0), "omega": math.radians(120.0), "delta": math.radians(40.0)}
 
@@ -56,9 +61,17 @@ def tight_solver():
 
     Used wherever two runs are compared with each other or with a closed form; with
     rtol = 1e-10 / atol = 1e-12 the global error over a few seconds stays below ~1e-8,
-    so comparisons at 1e-6 leave two orders of magnitude of margin.
+    so comparisons at 1e-6 leave two orders of magnitude of margin. The SciPy backend is forced:
+    these tests are about the NumPy reference blocks.
     """
-    return SolverOptions(method="DOP853", rtol=1e-10, atol=1e-12)
+    return SolverOptions(method="DOP853", rtol=1e-10, atol=1e-12, backend="python")
+
+
+@pytest.fixture(params=["python", pytest.param("compiled", marks=pytest.mark.skipif(
+    not NUMBA_AVAILABLE, reason="numba not installed"))])
+def swim_solver(request):
+    """RK45 at moderate tolerances on each backend (the reference blocks and the compiled loop)."""
+    return SolverOptions(method="RK45", rtol=1e-6, atol=1e-8, backend=request.param)
 
 
 @pytest.fixture

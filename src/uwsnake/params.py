@@ -8,6 +8,7 @@ N s/m (linear, per link), rotational damping in N m s (linear) and N m s^2
 from __future__ import annotations
 
 import math
+import numbers
 import warnings
 from dataclasses import dataclass, field, fields, replace
 from typing import Any, Mapping
@@ -70,8 +71,14 @@ class RobotParameters:
 
     def __post_init__(self) -> None:
         n = self.n_links
-        _require("robot.n_links", n, isinstance(n, int) and not isinstance(n, bool) and n >= 2,
+        _require("robot.n_links", n, isinstance(n, numbers.Integral) and not isinstance(n, bool) and n >= 2,
                  "an integer >= 2")
+        object.__setattr__(self, "n_links", int(n))
+        for key in ("link_length", "link_mass", "link_inertia", "c_t", "c_n", "c_theta_1", "c_theta_2",
+                    "lambda_1", "lambda_2", "c_p"):
+            v = getattr(self, key)
+            if _is_real(v):
+                object.__setattr__(self, key, float(v))
         for key in ("link_length", "link_mass", "link_inertia"):
             v = getattr(self, key)
             _require(f"robot.{key}", v, _is_real(v) and v > 0, "a finite number > 0")
@@ -120,7 +127,13 @@ class RobotParameters:
 
 
 def _is_real(v: Any) -> bool:
-    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+    return isinstance(v, numbers.Real) and not isinstance(v, (bool, np_bool)) and math.isfinite(v)
+
+
+try:  # numpy booleans are not numbers.Real, but be explicit
+    from numpy import bool_ as np_bool
+except ImportError:  # pragma: no cover
+    np_bool = bool
 
 
 #: Mamba, Table 2.3. The table's c_p = 35.7 is (2.27) rounded: (17.3 - 4.45) / 0.36 = 35.69.

@@ -80,18 +80,32 @@ def test_kinetic_energy_matches_inertia_matrix(small_robot):
 
 # --------------------------------------------------------------------------- drag (2.8), (2.13), (2.16)
 @pytest.mark.parametrize("angle", [0.0, 0.4, -2.0])
-def test_drag_on_one_link_is_anisotropic(angle):
+@pytest.mark.parametrize("v", [0.3, -0.3, 2.0])
+def test_drag_on_one_link_is_anisotropic(angle, v):
     """A link moving along its axis feels c_t (v + v|v|), across it c_n (v + v|v|), opposing the motion."""
-    c_t, c_n, v = 4.45, 17.3, 0.3
+    c_t, c_n = 4.45, 17.3
     s, c = np.array([math.sin(angle)]), np.array([math.cos(angle)])
     tangent, normal = np.array([c[0], s[0]]), np.array([-s[0], c[0]])
     for direction, coef in ((tangent, c_t), (normal, c_n)):
         for fluid, mag in ((FluidModel(True, False, False), coef * v),
-                           (FluidModel(False, True, False), coef * v * v),
-                           (FluidModel(True, True, False), coef * (v + v * v)),
+                           (FluidModel(False, True, False), coef * v * abs(v)),
+                           (FluidModel(True, True, False), coef * (v + v * abs(v))),
                            (NO_FLUID, 0.0)):
             fx, fy = drag_forces(s, c, v * direction[:1], v * direction[1:], c_t, c_n, fluid)
             np.testing.assert_allclose([fx[0], fy[0]], -mag * direction, atol=1e-14)
+
+
+@pytest.mark.parametrize("fluid", [FluidModel(True, False, False), FluidModel(False, True, False)],
+                         ids=["linear", "quadratic"])
+def test_drag_never_does_positive_work(fluid):
+    """Each link's drag power f·v_rel is ≤ 0 for any orientation and relative velocity, separately
+    for the linear (2.13b) and the quadratic (2.13c) part (c_t, c_n >= 0)."""
+    rng = np.random.default_rng(8)
+    theta = rng.uniform(-math.pi, math.pi, 500)
+    vx, vy = rng.normal(0, 1.0, 500), rng.normal(0, 1.0, 500)
+    fx, fy = drag_forces(np.sin(theta), np.cos(theta), vx, vy, 4.45, 17.3, fluid)
+    assert np.all(fx * vx + fy * vy <= 0.0)
+    assert np.all(fx * vx + fy * vy < -1e-6 * (vx * vx + vy * vy))
 
 
 def test_fluid_torque_opposes_rotation():
@@ -199,7 +213,7 @@ def test_constant_joint_torques_without_fluid_obey_work_energy(small_robot, cons
 
 
 # --------------------------------------------------------------------------- invariances
-SOLVER = SolverOptions(method="DOP853", rtol=1e-10, atol=1e-12)
+SOLVER = SolverOptions(method="DOP853", rtol=1e-10, atol=1e-12, backend="python")
 DURATION = 3.0
 # Two runs are compared; each has a global error ~1e-9 (rtol 1e-10 over 3 s with O(1) states),
 # so agreement to 1e-7 is what the integration allows.
@@ -280,12 +294,12 @@ def test_uniform_current_is_a_galilean_boost(mamba, gait_loop, profile):
 
 # --------------------------------------------------------------------------- swimming direction
 @pytest.mark.parametrize("profile", ["lateral_undulation", "eel_like"])
-def test_robot_swims_head_first_towards_plus_x(mamba, gait_loop, profile):
+def test_robot_swims_head_first_towards_plus_x(mamba, gait_loop, profile, swim_solver):
     """With the + phase convention of (1.3) (erratum to (2.48)) the wave runs from head to tail and the
     robot, starting straight along +x, swims head first towards +x (Case 2 of Table 2.4)."""
     m = ComplexModel(mamba)
     r = simulate(gait_loop(m, profile), 9.0, output_step=0.01,
-                 solver=SolverOptions(method="RK45", rtol=1e-6, atol=1e-8))
+                 solver=swim_solver)
     assert r.ok, r.message
     sig = m.kinematic_signals(r.states)
     k0 = np.searchsorted(r.t, 3.0)  # skip the first gait period (joint transient)
@@ -299,11 +313,11 @@ def test_robot_swims_head_first_towards_plus_x(mamba, gait_loop, profile):
     assert np.mean(sig["v_t"][k0:]) > 0    # moving along the head's heading
 
 
-def test_reversed_wave_swims_backwards(mamba, gait_loop):
+def test_reversed_wave_swims_backwards(mamba, gait_loop, swim_solver):
     """Control for the test above: with the − convention printed in (2.48) (δ → −δ) lateral
     undulation drives the robot tail first, towards −x."""
     m = ComplexModel(mamba)
     r = simulate(gait_loop(m, delta=-math.radians(40.0)), 6.0, output_step=0.01,
-                 solver=SolverOptions(method="RK45", rtol=1e-6, atol=1e-8))
+                 solver=swim_solver)
     assert r.ok, r.message
     assert m.kinematic_signals(r.states)["p_x"][-1] < -0.1

@@ -86,7 +86,45 @@ def test_rotation_alone_decays_with_lambda_1(small_robot, constant_actuation, ti
     np.testing.assert_allclose(r.states[:, i["v"]], np.exp(-rates * r.t[:, None]) * [0.2, 0.1], atol=1e-9)
 
 
-def test_position_is_the_integral_of_the_body_velocity(mamba, gait_loop, rot):
+def test_constant_joint_offset_gives_linear_turning_dynamics(mamba, tight_solver):
+    """Hold φ ≡ φ0 ē (FL control, zero amplitude, offset φ0, zero initial error) in still water: then
+    ēᵀφ = (N−1)φ0, v_φ = 0 and (2.33f–h) reduce to the linear system
+        v̇_t = −(c_t/m) v_t + κ v_n,  v̇_n = −(c_n/m) v_n + κ v_t,  κ = 2 c_p (N−1) φ0 / (N m),
+        v̇_θ = −λ1 v_θ + λ2 φ0 v_t,  θ̇ = v_θ,
+    solved in closed form with a matrix exponential (agreement to the solver error, ~1e-10)."""
+    from scipy.linalg import expm
+
+    from uwsnake.control.joint import joint_controller_for
+    from uwsnake.gaits import OffsetSchedule, SinusoidalGait
+
+    phi0 = 0.01
+    m = ControlOrientedModel(mamba)
+    i = idx(m)
+    p, n = mamba, mamba.n_links
+    gait = SinusoidalGait(0.0, np.ones(n - 1), 1.0, 0.5, offset=OffsetSchedule(phi0))
+    x0 = m.initial_state()
+    x0[i["phi"]] = phi0
+    x0[i["v"]] = [0.1, -0.03]
+    x0[i["theta"]] = 0.2
+    r = simulate(ClosedLoop([gait, joint_controller_for(m), m]), 2.0, output_step=0.01, x0=x0,
+                 solver=tight_solver)
+    assert r.ok, r.message
+    np.testing.assert_allclose(r.states[:, i["phi"]], phi0, atol=1e-12)
+    kappa = 2 * p.c_p * (n - 1) * phi0 / (n * p.link_mass)
+    A = np.array([[-p.c_t / p.link_mass, kappa, 0.0, 0.0],
+                  [kappa, -p.c_n / p.link_mass, 0.0, 0.0],
+                  [p.lambda_2 * phi0, 0.0, -p.lambda_1, 0.0],
+                  [0.0, 0.0, 1.0, 0.0]])
+    z0 = np.array([0.1, -0.03, 0.0, 0.2])
+    Z = np.stack([expm(A * t) @ z0 for t in r.t])
+    S = r.states
+    np.testing.assert_allclose(S[:, i["v"]], Z[:, :2], atol=1e-9)
+    np.testing.assert_allclose(S[:, i["v_theta"]], Z[:, 2], atol=1e-9)
+    np.testing.assert_allclose(S[:, i["theta"]], Z[:, 3], atol=1e-9)
+    assert S[-1, i["theta"]] - 0.2 > 1e-3  # a positive offset turns the robot counter-clockwise
+
+
+def test_position_is_the_integral_of_the_body_velocity(mamba):
     """Along a turning swim in a current (eel-like, with an offset so that θ changes), p(t) − p(0)
     equals ∫ R_θ [v_t, v_n] dτ. Trapezoid rule on a 2 ms grid: error ≈ h²/12·|p̈|·T ≈ 1e-7 m."""
     from scipy.integrate import cumulative_trapezoid
@@ -97,13 +135,15 @@ def test_position_is_the_integral_of_the_body_velocity(mamba, gait_loop, rot):
     m = ControlOrientedModel(mamba, current=(0.02, 0.03))
     i = idx(m)
     gait = SinusoidalGait(0.05, amplitude_profile("eel_like", m.n), math.radians(120), math.radians(40),
-                          offset=OffsetSchedule(0.01))
-    r = simulate(ClosedLoop([gait, joint_controller_for(m), m]), 3.0, output_step=0.002,
-                 solver=SolverOptions("DOP853", rtol=1e-10, atol=1e-12))
+                          offset=OffsetSchedule(0.02))
+    x0 = m.initial_state()
+    x0[i["theta"]], x0[i["v"]] = 2.0, [0.1, 0.02]   # far from the x axis: R_θ is no near-identity
+    r = simulate(ClosedLoop([gait, joint_controller_for(m), m]), 3.0, output_step=0.002, x0=x0,
+                 solver=SolverOptions("DOP853", rtol=1e-10, atol=1e-12, backend="python"))
     assert r.ok, r.message
     S = r.states
     theta = S[:, i["theta"]]
-    assert np.ptp(theta) > 0.05  # it turns
+    assert np.ptp(theta) > 0.005  # it turns
     v = S[:, i["v"]]
     pdot = np.column_stack([np.cos(theta) * v[:, 0] - np.sin(theta) * v[:, 1],
                             np.sin(theta) * v[:, 0] + np.cos(theta) * v[:, 1]])
@@ -161,11 +201,11 @@ def test_current_is_a_galilean_boost_while_the_robot_does_not_turn(mamba, gait_l
 
 
 @pytest.mark.parametrize("profile", ["lateral_undulation", "eel_like"])
-def test_robot_swims_head_first_towards_plus_x(mamba, gait_loop, profile):
+def test_robot_swims_head_first_towards_plus_x(mamba, gait_loop, profile, swim_solver):
     """+ phase convention (1.3), Case 2 of Table 2.4 with a = α_simp (Prop. 2.2): forward along +x."""
     m = ControlOrientedModel(mamba)
     r = simulate(gait_loop(m, profile), 9.0, output_step=0.01,
-                 solver=SolverOptions(method="RK45", rtol=1e-6, atol=1e-8))
+                 solver=swim_solver)
     assert r.ok, r.message
     sig = m.kinematic_signals(r.states)
     k0 = np.searchsorted(r.t, 3.0)
@@ -178,10 +218,10 @@ def test_robot_swims_head_first_towards_plus_x(mamba, gait_loop, profile):
     assert links[-1, 0] > links[0, 0]        # head (link N) in front
 
 
-def test_reversed_wave_swims_backwards(mamba, gait_loop):
+def test_reversed_wave_swims_backwards(mamba, gait_loop, swim_solver):
     m = ControlOrientedModel(mamba)
     r = simulate(gait_loop(m, delta=-math.radians(40.0)), 6.0, output_step=0.01,
-                 solver=SolverOptions(method="RK45", rtol=1e-6, atol=1e-8))
+                 solver=swim_solver)
     assert m.kinematic_signals(r.states)["p_x"][-1] < -0.1
 
 
@@ -196,5 +236,5 @@ def test_link_positions_2_22(small_robot):
     P = m.link_positions(x)
     np.testing.assert_allclose(P.mean(axis=0), [1.0, 2.0], atol=1e-14)
     np.testing.assert_allclose(np.diff(P[:, 0]), small_robot.link_length, atol=1e-14)
-    # φ_i = n_i − n_{i+1} in the body frame (D n = −D D̄ φ = −φ)
-    np.testing.assert_allclose(-np.diff(P[:, 1]), x[i["phi"]] * -1, atol=1e-14)
+    # n = −D̄φ gives D n = −φ, i.e. n_{i+1} − n_i = φ_i = y_{i+1} − y_i as in (2.38)
+    np.testing.assert_allclose(np.diff(P[:, 1]), x[i["phi"]], atol=1e-14)

@@ -149,9 +149,11 @@ def simulate(loop: ClosedLoop, t_final: float, *, t_start: float = 0.0, output_s
     X[0] = x
     filled = 1
     count = [0]
+    last_t = [t_start]
 
     def fun(t, y):
         count[0] += 1
+        last_t[0] = t
         return loop.derivatives(t, y)
 
     cls = SOLVERS[solver.method]
@@ -193,7 +195,8 @@ def simulate(loop: ClosedLoop, t_final: float, *, t_start: float = 0.0, output_s
     except _Stop as exc:
         status, message = "failed", str(exc)
     except (ArithmeticError, ValueError, np.linalg.LinAlgError) as exc:
-        status, message = "failed", f"simulation stopped at t = {t_now:.6g} s: {type(exc).__name__}: {exc}"
+        status, message = "failed", (f"simulation stopped at t = {last_t[0]:.6g} s (last completed step at "
+                                     f"{t_now:.6g} s): {type(exc).__name__}: {exc}")
     if status == "ok" and filled < n_out:      # grid point within rounding of t_final
         X[filled:] = x
         filled = n_out

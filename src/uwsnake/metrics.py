@@ -7,7 +7,7 @@ from scipy.integrate import trapezoid
 
 from .sim.simulate import Result
 
-__all__ = ["time_average", "run_metrics", "path_following_metrics"]
+__all__ = ["time_average", "run_metrics", "path_following_metrics", "vhc_metrics"]
 
 
 def time_average(t: np.ndarray, y: np.ndarray, t0: float, t1: float | None = None) -> float:
@@ -80,4 +80,29 @@ def path_following_metrics(result: Result, *, path_angle: float, current, settle
         out["crab_angle_predicted"] = crab_angle(v_rel, v_cross)
     except ValueError:
         out["crab_angle_predicted"] = float("nan")
+    return out
+
+
+def vhc_metrics(result: Result, *, current, settle_fraction: float = 0.25) -> dict[str, float]:
+    """Path error, speed offset and current-estimate error over the last ``settle_fraction`` of a run."""
+    t = result.t
+    if len(t) < 2 or "path_error" not in result.signals:
+        return {}
+    t0 = t[-1] - settle_fraction * (t[-1] - t[0])
+    mask = t >= t0
+    e = result["path_error"]
+    out = {"settle_window_start": float(t0),
+           "path_error_mean": time_average(t, e, t0),
+           "path_error_rms": float(np.sqrt(time_average(t, e ** 2, t0))),
+           "path_error_max_abs": float(np.nanmax(np.abs(e[mask]))),
+           "path_error_final": float(e[-1]),
+           "v_t_rel_mean": time_average(t, result["v_t_rel"], t0),
+           "v_ref_mean": time_average(t, result["v_ref"], t0)}
+    out["speed_offset"] = out["v_ref_mean"] - out["v_t_rel_mean"]
+    if "current_estimate_x" in result.signals:
+        ex = result["current_estimate_x"] - current[0]
+        ey = result["current_estimate_y"] - current[1]
+        out["current_estimate_final"] = [float(result["current_estimate_x"][-1]),
+                                         float(result["current_estimate_y"][-1])]
+        out["current_estimate_error_final"] = float(np.hypot(ex[-1], ey[-1]))
     return out

@@ -40,6 +40,7 @@ __all__ = [
     "save_figure",
     "gait_map_figure",
     "path_following_figure",
+    "manoeuvring_figure",
 ]
 
 _JOINT = re.compile(r"^phi_(\d+)$")
@@ -516,8 +517,8 @@ def path_following_figure(result: Result, metrics: Mapping[str, float] | None = 
     t = result.t
     px, py = _signal(result, "p_x"), _signal(result, "p_y")
     a.plot(px, py, lw=1.0, label="CM")
-    if "guidance_position_1" in result.signals and eps != 0.0:
-        a.plot(result["guidance_position_1"], result["guidance_position_2"], lw=1.0, label="controlled point (3.2)")
+    if "guidance_position_x" in result.signals and eps != 0.0:
+        a.plot(result["guidance_position_x"], result["guidance_position_y"], lw=1.0, label="controlled point (3.2)")
     p0 = np.asarray(path.get("point", [0.0, 0.0]), dtype=float)
     along = np.array([np.min((px - p0[0]) * np.cos(gamma) + (py - p0[1]) * np.sin(gamma)) - 1.0,
                       np.max((px - p0[0]) * np.cos(gamma) + (py - p0[1]) * np.sin(gamma)) + 1.0])
@@ -551,5 +552,77 @@ def path_following_figure(result: Result, metrics: Mapping[str, float] | None = 
     d.set_title("(d) relative normal velocity" + (" of the controlled point" if eps else ""), loc="left")
     for ax in (a, b, c, d):
         ax.grid(alpha=0.3)
+    fig.suptitle(_title(result))
+    return fig
+
+
+def _draw_implicit_path(ax: Axes, path, xlim, ylim, n: int = 300) -> None:
+    """Draw the zero level set of ``path.h`` over the given window."""
+    xs = np.linspace(*xlim, n)
+    ys = np.linspace(*ylim, n)
+    X, Y = np.meshgrid(xs, ys)
+    Z = np.vectorize(lambda a, b: path.h((a, b)))(X, Y)
+    ax.contour(X, Y, Z, levels=[0.0], colors="k", linestyles="--", linewidths=0.8)
+
+
+def manoeuvring_figure(result: Result, path=None) -> Figure:
+    """The nine panels of Figs. 4.5–4.7 for a VHC path-following run.
+
+    (a) path, (b) path error, (c) v_t,rel with v_ref, (d) θ_N with θ_ref, (e) joint errors,
+    (f) current estimate against the true current, (g) φ0, (h) λ̇, (i) ‖u‖.
+    """
+    fig = Figure(figsize=(14, 10), layout="constrained")
+    axs = fig.subplots(3, 3)
+    t = result.t
+    a = axs[0, 0]
+    px, py = _signal(result, "p_x"), _signal(result, "p_y")
+    a.plot(px, py, lw=1.0, label="CM")
+    if path is not None:
+        pad = 1.0
+        xl = (float(np.min(px)) - pad, float(np.max(px)) + pad)
+        yl = (float(np.min(py)) - pad, float(np.max(py)) + pad)
+        _draw_implicit_path(a, path, xl, yl)
+    a.set_aspect("equal", adjustable="datalim")
+    a.set_xlabel("x [m]")
+    a.set_ylabel("y [m]")
+    a.set_title("(a) path (dashed: h(p) = 0)", loc="left")
+    panels = [
+        (axs[0, 1], "(b) path error [m]", [("path_error", 1.0, "distance to the path")]),
+        (axs[0, 2], "(c) forward speed [cm/s]", [("v_t_rel", 100.0, "v_t,rel"), ("v_ref", 100.0, "v_ref")]),
+        (axs[1, 0], "(d) heading [deg]", [("theta_head", 180 / np.pi, "θ_N"), ("theta_ref", 180 / np.pi, "θ_ref")]),
+        (axs[2, 0], "(g) joint offset φ0", [("phi0", 180 / np.pi if result.units.get("phi_1", "rad") == "rad"
+                                              else 100.0, "φ0 [deg or cm]")]),
+        (axs[2, 1], "(h) gait frequency λ̇ [rad/s]", [("lambda_dot", 1.0, "λ̇")]),
+    ]
+    for ax, title, series in panels:
+        for key, scale, label in series:
+            if key in result.signals:
+                ax.plot(t, result[key] * scale, lw=0.9, label=label)
+        ax.set_title(title, loc="left")
+        if len(series) > 1:
+            ax.legend(fontsize=8)
+    ax = axs[1, 1]
+    joints = sorted(int(m.group(1)) for k in result.signals if (m := _JOINT.match(k)))
+    for i in joints:
+        if f"phi_ref_{i}" in result.signals:
+            ax.plot(t, result[f"phi_{i}"] - result[f"phi_ref_{i}"], lw=0.6)
+    ax.set_title("(e) joint errors φ_i − φ_i,ref", loc="left")
+    ax = axs[1, 2]
+    vc = (result.config or {}).get("current", {}).get("velocity", [0.0, 0.0])
+    for key, comp, col in (("current_estimate_x", 0, "C0"), ("current_estimate_y", 1, "C1")):
+        if key in result.signals:
+            ax.plot(t, result[key] * 100, color=col, lw=1.0, label=f"estimate {'xy'[comp]}")
+            ax.axhline(vc[comp] * 100, color=col, ls="--", lw=0.8, label=f"true V_{'xy'[comp]}")
+    ax.set_title("(f) current [cm/s]", loc="left")
+    ax.legend(fontsize=7)
+    ax = axs[2, 2]
+    u = [result[k] for k in sorted(result.signals) if re.match(r"^u_\d+$", k)]
+    if u:
+        ax.plot(t, np.linalg.norm(np.column_stack(u), axis=1), lw=0.6)
+    ax.set_title("(i) ‖u‖", loc="left")
+    for ax in axs.flat:
+        ax.grid(alpha=0.3)
+        if ax is not axs[0, 0]:
+            ax.set_xlabel("time [s]")
     fig.suptitle(_title(result))
     return fig

@@ -8,7 +8,7 @@ from pathlib import Path
 from typing import Any, Callable
 
 from .io import write_summary, write_timeseries
-from .metrics import path_following_metrics, run_metrics
+from .metrics import path_following_metrics, run_metrics, vhc_metrics
 from .scenarios.run import RunScenario, build_loop
 from .sim.logging import log_signals
 from .sim.simulate import Result, simulate
@@ -39,7 +39,13 @@ def simulate_scenario(sc: RunScenario, *, progress: Callable[[float], None] | No
     log_signals(loop, result, block_outputs=block_outputs)
     result.config = sc.config()
     metrics = run_metrics(result, average_from=sc.average_from, n_joints=sc.robot.n_links - 1)
-    if sc.guidance is not None:
+    if sc.vhc:
+        import numpy as np
+        path = sc.guidance.path
+        result.signals["path_error"] = np.array([path.distance((x, y)) for x, y in zip(result["p_x"], result["p_y"])])
+        result.units["path_error"] = "m"
+        metrics.update(vhc_metrics(result, current=sc.current))
+    elif sc.guidance is not None:
         metrics.update(path_following_metrics(result, path_angle=sc.guidance.direction, current=sc.current))
     metrics["wall_time_s"] = wall
     return RunOutcome(result=result, metrics=metrics)
@@ -59,7 +65,10 @@ def execute_run(sc: RunScenario, out_dir: Path, *, progress: Callable[[float], N
         from . import plotting
         fig = plotting.overview_figure(res)
         out.files.append(plotting.save_figure(fig, out_dir / "overview.png"))
-        if sc.guidance is not None:
+        if sc.vhc:
+            fig = plotting.manoeuvring_figure(res, sc.guidance.path)
+            out.files.append(plotting.save_figure(fig, out_dir / "manoeuvring.png"))
+        elif sc.guidance is not None:
             fig = plotting.path_following_figure(res, out.metrics)
             out.files.append(plotting.save_figure(fig, out_dir / "path_following.png"))
     extra = {"units": {k: v for k, v in res.units.items()}, "warnings": list(sc.warnings)}

@@ -33,7 +33,14 @@ class IdealSensors(AbstractBlock):
         the forward speed through the water: ``v_t_rel`` = ``[cos θ, sin θ]·(ṗ − v_c)`` (2.20),
         or ``relative_speed`` = ``|ṗ − v_c|``, the approximation Sections 2.5.3 and 3.6.2 use for the
         complex model. The current is known to the sensor (as in Section 3.6.2, where the known
-        flume current was subtracted from the measured absolute velocity).
+        flume current was subtracted from the measured absolute velocity);
+    ``theta_head``, ``theta_head_dot``
+        θ_N and its rate;
+    ``position``
+        the CM, m;
+    ``v_rel``
+        ``R_θNᵀ(ṗ − v_c)`` (4.4): the velocity through the water in the head frame, m/s — what
+        relative velocity sensors measure.
 
     Parameters
     ----------
@@ -46,7 +53,10 @@ class IdealSensors(AbstractBlock):
 
     name = "sensors"
     input_names = ("plant_state",)
-    output_names = ("theta", "guidance_position", "speed_forward_rel")
+    output_names = ("theta", "guidance_position", "speed_forward_rel", "theta_head", "theta_head_dot", "position",
+                    "v_rel")
+    output_columns = {"v_rel": ("v_rel_t", "v_rel_n"), "position": ("position_x", "position_y"),
+                      "guidance_position": ("guidance_position_x", "guidance_position_y")}
     feedthrough = True
 
     def __init__(self, model: AbstractRobotModel, *, epsilon: float = 0.0, speed: str = "v_t_rel") -> None:
@@ -69,5 +79,8 @@ class IdealSensors(AbstractBlock):
             v = c * vr[0] + s * vr[1]
         else:
             v = math.hypot(vr[0], vr[1])
+        thn = m.heading(x)
+        cn, sn = math.cos(thn), math.sin(thn)
         return {"theta": th, "guidance_position": (p[0] + self.epsilon * c, p[1] + self.epsilon * s),
-                "speed_forward_rel": v}
+                "speed_forward_rel": v, "theta_head": thn, "theta_head_dot": m.heading_rate(x), "position": p,
+                "v_rel": np.array([cn * vr[0] + sn * vr[1], -sn * vr[0] + cn * vr[1]])}

@@ -76,6 +76,10 @@ class AbstractRobotModel(AbstractBlock):
         """θ_N (Def. 4), rad."""
 
     @abstractmethod
+    def heading_rate(self, x: np.ndarray) -> float:
+        """θ̇_N, rad/s."""
+
+    @abstractmethod
     def cm_position(self, x: np.ndarray) -> np.ndarray:
         """CM position, m."""
 

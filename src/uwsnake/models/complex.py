@@ -153,6 +153,10 @@ class ComplexModel(AbstractRobotModel):
         """Heading θ_N (Def. 4), rad."""
         return float(x[self.n - 1])
 
+    def heading_rate(self, x: np.ndarray) -> float:
+        """θ̇_N, rad/s."""
+        return float(x[2 * self.n + 1])
+
     def cm_position(self, x: np.ndarray) -> np.ndarray:
         """CM position p (2.2), m."""
         return x[self.n:self.n + 2]

@@ -98,6 +98,10 @@ class ControlOrientedModel(AbstractRobotModel):
 
     heading = orientation
 
+    def heading_rate(self, x: np.ndarray) -> float:
+        """θ̇ = v_θ, rad/s."""
+        return float(x[2 * self.n + 1])
+
     def cm_position(self, x: np.ndarray) -> np.ndarray:
         """CM position, m."""
         k = self.n - 1

@@ -125,3 +125,90 @@ def read_orientation_control(tab: TableReader, model: str, robot: RobotParameter
                                   min_speed=min_speed, reference_omega=r_omega, reference_zeta=r_zeta,
                                   offset_filter=kind, offset_omega=o_omega, offset_zeta=o_zeta, offset_limit=limit,
                                   offset_cutoff_hz=cutoff)
+
+
+# ---------------------------------------------------------------------------------------------
+# Chapter 4: path following with virtual holonomic constraints
+
+
+@dataclass(frozen=True)
+class VectorFieldSpec:
+    """``[guidance] kind = "path_following"`` (4.13)–(4.15), (4.18)."""
+
+    path: Any
+    speed: float
+    k_tran: float
+    k_int: float
+    anti_windup: bool
+
+    def config(self) -> dict[str, Any]:
+        return {"kind": "path_following", "path": self.path.describe(), "speed": self.speed, "k_tran": self.k_tran,
+                "k_int": self.k_int, "anti_windup": self.anti_windup}
+
+
+@dataclass(frozen=True)
+class ObserverSpec:
+    """``[observer]``: the current observer (4.10)–(4.11)."""
+
+    gain: float
+    z0: tuple[float, float] | None
+    initial_estimate: tuple[float, float] | None
+    enabled: bool
+
+    def config(self) -> dict[str, Any]:
+        return {"gain": self.gain, "z0": None if self.z0 is None else list(self.z0),
+                "initial_estimate": None if self.initial_estimate is None else list(self.initial_estimate),
+                "enabled": self.enabled}
+
+
+@dataclass(frozen=True)
+class VHCControlSpec:
+    """``[control] kind = "vhc"``: heading (4.5) and speed (4.6) controllers, compensator start."""
+
+    epsilon: float
+    k_n: float
+    k_1: float
+    k_2: float
+    k_z: float
+    k_lambda: float
+    k_speed_integral: float
+    lambda_dot0: float
+
+    def config(self) -> dict[str, Any]:
+        return {"kind": "vhc", **self.__dict__}
+
+
+def read_path_following(tab: TableReader) -> VectorFieldSpec:
+    from ..guidance.implicit import path_from_mapping
+    tab.choice("kind", ("path_following",))
+    path = path_from_mapping(tab.table("path"))
+    speed = tab.number("speed", 0.08, gt=0)
+    k_tran = tab.number("k_tran", 0.25, gt=0)
+    k_int = tab.number("k_int", 0.002, ge=0)
+    anti = tab.boolean("anti_windup", False)
+    tab.finish()
+    return VectorFieldSpec(path=path, speed=speed, k_tran=k_tran, k_int=k_int, anti_windup=anti)
+
+
+def read_observer(tab: TableReader) -> ObserverSpec:
+    enabled = tab.boolean("enabled", True)
+    gain = tab.number("gain", 0.05, gt=0)
+    z0 = tab.vector("z0", 2, None) if tab.has("z0") else None
+    est = tab.vector("initial_estimate", 2, None) if tab.has("initial_estimate") else None
+    tab.known.extend(["z0", "initial_estimate"])
+    if z0 is not None and est is not None:
+        raise ScenarioError("observer.z0 and observer.initial_estimate: give one of them, not both")
+    tab.finish()
+    return ObserverSpec(gain=gain, z0=None if z0 is None else tuple(z0),
+                        initial_estimate=None if est is None else tuple(est), enabled=enabled)
+
+
+def read_vhc_control(tab: TableReader) -> VHCControlSpec:
+    tab.choice("kind", ("vhc",), "vhc")
+    spec = VHCControlSpec(epsilon=tab.number("epsilon", 0.01, gt=0), k_n=tab.number("k_n", 10.0, gt=0),
+                          k_1=tab.number("k_1", 0.1, gt=0), k_2=tab.number("k_2", 0.1, gt=0),
+                          k_z=tab.number("k_z", 1.0, gt=0), k_lambda=tab.number("k_lambda", 22.5, gt=0),
+                          k_speed_integral=tab.number("k_speed_integral", 0.0, ge=0),
+                          lambda_dot0=tab.angle("lambda_dot0", math.pi / 2, unit="deg_s"))
+    tab.finish()
+    return spec

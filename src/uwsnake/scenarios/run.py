@@ -19,9 +19,11 @@ from ..gaits import (OffsetSchedule, SinusoidalGait, amplitude_profile, joint_am
                      joint_amplitude_control_oriented)
 from ..models import MODELS, FluidModel
 from ..params import PropulsionWarning, RobotParameters, robot_from_mapping
-from ..sim.blocks import ClosedLoop
+from ..sim.blocks import AbstractBlock, ClosedLoop
 from ..sim.simulate import BACKENDS, SOLVERS, SolverOptions
-from .guidance import ILOSSpec, OrientationControlSpec, read_guidance, read_orientation_control
+from .guidance import (ILOSSpec, ObserverSpec, OrientationControlSpec, VectorFieldSpec, VHCControlSpec,
+                       read_guidance, read_observer, read_orientation_control, read_path_following,
+                       read_vhc_control)
 from .reader import ScenarioError, TableReader
 
 __all__ = ["RunScenario", "GaitSpec", "build_loop"]
@@ -61,8 +63,16 @@ class RunScenario:
     fluid: FluidModel
     average_from: float
     warnings: tuple[str, ...] = field(default=())
-    guidance: ILOSSpec | None = None
-    control: OrientationControlSpec | None = None
+    guidance: ILOSSpec | VectorFieldSpec | None = None
+    control: OrientationControlSpec | VHCControlSpec | None = None
+    observer: ObserverSpec | None = None
+    joint_kind: str = "feedback_linearizing"
+    feedforward_gains: tuple[float, float] = (0.01, 0.01)
+
+    @property
+    def vhc(self) -> bool:
+        """Path following with virtual holonomic constraints (Chapter 4)."""
+        return isinstance(self.guidance, VectorFieldSpec)
 
     # ------------------------------------------------------------------ parsing
     @classmethod
@@ -91,13 +101,27 @@ class RunScenario:
         current = tuple(cur.vector("velocity", 2, [0.0, 0.0]))
         cur.finish()
 
-        gait = _read_gait(top.table("gait"), model, robot)
+        g_raw = data.get("guidance", {})
+        vhc = isinstance(g_raw, Mapping) and g_raw.get("kind") == "path_following"
+        gtab = top.table("gait")
+        if vhc:
+            for k in ("frequency", "frequency_deg_s"):
+                if gtab.has(k):
+                    raise ScenarioError(f"gait.{k}: with virtual holonomic constraints the gait frequency is the "
+                                        "compensator state lambda_dot; set control.lambda_dot0 instead")
+        gait = _read_gait(gtab, model, robot)
 
         jc = top.table("joint_control")
+        joint_kind = jc.choice("kind", ("feedback_linearizing", "pd"), "pd" if vhc else "feedback_linearizing")
+        if joint_kind == "pd" and not vhc:
+            raise ScenarioError("joint_control.kind = 'pd': the PD body-shape controller (4.3) enforces virtual "
+                                "holonomic constraints; use it with [guidance] kind = \"path_following\"")
         try:
             gains = JointGains(jc.number("kp", 20.0), jc.number("kd", 5.0))
         except ValueError as exc:
             raise ScenarioError(str(exc)) from None
+        ff = (jc.number("k_u_lambda", 0.01, ge=0), jc.number("k_u_phi", 0.01, ge=0)) if joint_kind == "pd" \
+            else (0.0, 0.0)
         jc.finish()
 
         ini = top.table("initial")
@@ -106,7 +130,8 @@ class RunScenario:
         ini.finish()
 
         sol = top.table("solver")
-        method = sol.choice("method", tuple(SOLVERS), "RK45")
+        # (4.3) on the complex model is stiff: default to LSODA there, to Dormand-Prince elsewhere
+        method = sol.choice("method", tuple(SOLVERS), "LSODA" if joint_kind == "pd" else "RK45")
         backend = sol.choice("backend", BACKENDS, "auto")
         solver = SolverOptions(method=method, rtol=sol.number("rtol", 1e-5, gt=0, lt=1),
                                atol=sol.number("atol", 1e-5, gt=0, lt=1),
@@ -124,17 +149,29 @@ class RunScenario:
         if model != "complex" and (not fluid.linear_drag or not fluid.quadratic_drag or not fluid.fluid_torque):
             raise ScenarioError(f"fluid: only the complex model has switchable fluid effects (model = {model!r})")
 
-        guidance = read_guidance(top.table("guidance"))
         ctab = top.table("control")
         control = None
-        if guidance is not None:
+        observer = None
+        if vhc:
+            guidance = read_path_following(top.table("guidance"))
+            control = read_vhc_control(ctab)
+            observer = read_observer(top.table("observer"))
+        else:
+            guidance = read_guidance(top.table("guidance"))
+            if top.table("observer").data:
+                raise ScenarioError("observer: the current observer belongs to [guidance] kind = \"path_following\"")
+        if vhc:
+            if gait.offset.default != 0.0 or gait.offset.segments:
+                raise ScenarioError("gait.offset / gait.offset_schedule: with virtual holonomic constraints the "
+                                    "heading controller sets the joint offset; remove them")
+        elif guidance is not None:
             control = read_orientation_control(ctab, model, robot)
             if gait.offset.default != 0.0 or gait.offset.segments:
                 raise ScenarioError("gait.offset / gait.offset_schedule: with [guidance] the orientation controller "
                                     "sets the joint offset; remove them")
         elif ctab.data:
             raise ScenarioError("control: a [control] table needs a [guidance] table (kind = \"integral_los\")")
-        if guidance is not None:
+        if guidance is not None and not vhc:
             caught.extend(_hopeless(model, robot, gait, current))
 
         met = top.table("metrics")
@@ -146,7 +183,8 @@ class RunScenario:
         return cls(name=name, description=description, model=model, duration=duration, output_step=output_step,
                    robot=robot, current=current, gait=gait, gains=gains, position=position, heading=heading,
                    solver=solver, fluid=fluid, average_from=average_from, warnings=tuple(caught),
-                   guidance=guidance, control=control)
+                   guidance=guidance, control=control, observer=observer, joint_kind=joint_kind,
+                   feedforward_gains=ff)
 
     # ------------------------------------------------------------------ output
     def config(self) -> dict[str, Any]:
@@ -163,7 +201,9 @@ class RunScenario:
                      "max_link_angle": g.max_link_angle, "frequency": g.frequency, "phase_shift": g.phase_shift,
                      "offset": g.offset.default,
                      "offset_schedule": [{"start": a, "end": b, "value": v} for a, b, v in g.offset.segments]},
-            "joint_control": {"kp": self.gains.kp, "kd": self.gains.kd},
+            "joint_control": {"kind": self.joint_kind, "kp": self.gains.kp, "kd": self.gains.kd,
+                              **({"k_u_lambda": self.feedforward_gains[0], "k_u_phi": self.feedforward_gains[1]}
+                                 if self.joint_kind == "pd" else {})},
             "initial": {"position": list(self.position), "heading": self.heading},
             "solver": {"method": self.solver.method, "backend": self.solver.backend,
                        "rtol": self.solver.rtol, "atol": self.solver.atol,
@@ -173,6 +213,7 @@ class RunScenario:
             "metrics": {"average_from": self.average_from},
             **({"guidance": self.guidance.config()} if self.guidance else {}),
             **({"control": self.control.config()} if self.control else {}),
+            **({"observer": self.observer.config()} if self.observer else {}),
         }
 
 
@@ -248,6 +289,8 @@ def build_loop(sc: RunScenario) -> ClosedLoop:
         kwargs["fluid"] = sc.fluid
     model = cls(sc.robot, **kwargs)
     g = sc.gait
+    if sc.vhc:
+        return ClosedLoop(_vhc_blocks(sc, model), name=sc.name)
     if sc.guidance is None:
         gait = SinusoidalGait(g.amplitude, np.asarray(g.profile), g.frequency, g.phase_shift, g.offset)
         return ClosedLoop([gait, joint_controller_for(model, sc.gains), model], name=sc.name)
@@ -285,6 +328,53 @@ def _ilos_blocks(sc: RunScenario, model) -> list:
                                   cutoff_hz=cs.offset_cutoff_hz)
     gait = OffsetInputGait(g.amplitude, np.asarray(g.profile), g.frequency, g.phase_shift)
     return blocks + [shaper, gait]
+
+
+def _vhc_blocks(sc: RunScenario, model) -> list:
+    """Sensors, observer (4.10), vector field (4.13)-(4.15), heading (4.5) and speed (4.6) control,
+    compensators (4.2), VHC gait (4.1), body-shape control (4.3) or (2.46), plant."""
+    from ..control.manoeuvring import HeadingController, SpeedController
+    from ..control.vhc import BodyShapeController, VHCCompensators, VHCGait
+    from ..guidance.vector_field import PathFollowingGuidance
+    from ..observers import CurrentObserver
+    from ..sensors import IdealSensors
+    gs, cs, obs, g = sc.guidance, sc.control, sc.observer, sc.gait
+    blocks = [IdealSensors(model)]
+    if obs.enabled:
+        z0 = obs.z0 if obs.z0 is not None else (
+            np.asarray(obs.initial_estimate if obs.initial_estimate is not None else (0.0, 0.0))
+            - obs.gain * np.asarray(sc.position))
+        blocks.append(CurrentObserver(gain=obs.gain, z0=z0))
+    else:
+        blocks.append(_KnownCurrent(np.zeros(2)))
+    blocks += [
+        PathFollowingGuidance(gs.path, speed=gs.speed, k_tran=gs.k_tran, k_int=gs.k_int, anti_windup=gs.anti_windup),
+        HeadingController(epsilon=cs.epsilon, k_n=cs.k_n, k_1=cs.k_1, k_2=cs.k_2),
+        SpeedController(k_z=cs.k_z, k_lambda=cs.k_lambda, k_i=cs.k_speed_integral),
+        VHCCompensators(lambda_dot0=cs.lambda_dot0),
+        VHCGait(g.amplitude, g.profile, g.phase_shift),
+    ]
+    if sc.joint_kind == "pd":
+        blocks.append(BodyShapeController(model, kp=sc.gains.kp, kd=sc.gains.kd, k_u_lambda=sc.feedforward_gains[0],
+                                          k_u_phi=sc.feedforward_gains[1]))
+    else:
+        blocks.append(joint_controller_for(model, sc.gains))
+    return blocks + [model]
+
+
+class _KnownCurrent(AbstractBlock):
+    """A constant current estimate (``[observer] enabled = false``: no compensation beyond it)."""
+
+    name = "observer"
+    output_names = ("current_estimate",)
+    output_columns = {"current_estimate": ("current_estimate_x", "current_estimate_y")}
+    feedthrough = False
+
+    def __init__(self, value) -> None:
+        self.value = np.asarray(value, dtype=float)
+
+    def outputs(self, t, x, u):
+        return {"current_estimate": self.value}
 
 
 def _hopeless(model: str, robot: RobotParameters, gait: GaitSpec, current) -> list[str]:

@@ -25,7 +25,8 @@ def log_signals(loop: ClosedLoop, result: Result, *, block_outputs: bool = True)
     Plant signals (positions, velocities, orientation, heading, v_t/v_n, joint coordinates,
     link CM positions ``link_x_i``, ``link_y_i``) are computed vectorised from the states. Other block outputs (references, torques, …)
     are evaluated at each grid point (skipped with ``block_outputs=False``, which is much
-    cheaper); vector outputs become columns ``name_1 … name_k``.
+    cheaper); vector outputs become columns ``name_1 … name_k``, or the names a block lists in its
+    optional ``output_columns`` mapping.
     """
     plant = plant_of(loop)
     Xp = result.states[:, loop.state_slice(plant.name)]
@@ -59,6 +60,7 @@ def log_signals(loop: ClosedLoop, result: Result, *, block_outputs: bool = True)
             if name == "plant_state":
                 continue
             collected.setdefault(name, []).append(np.atleast_1d(np.asarray(value, dtype=float)))
+    columns = {name: cols for b in loop.blocks for name, cols in getattr(b, "output_columns", {}).items()}
     block_units = {"phi_ref": ju, "dphi_ref": ju + "/s", "ddphi_ref": ju + "/s^2",
                    "u": "N m" if ju == "rad" else "N"}
     for name, rows in collected.items():
@@ -67,9 +69,10 @@ def log_signals(loop: ClosedLoop, result: Result, *, block_outputs: bool = True)
             sig[name] = arr[:, 0]
             units[name] = block_units.get(name, "")
         else:
-            for i in range(arr.shape[1]):
-                sig[f"{name}_{i + 1}"] = arr[:, i]
-                units[f"{name}_{i + 1}"] = block_units.get(name, "")
+            names = columns.get(name) or [f"{name}_{i + 1}" for i in range(arr.shape[1])]
+            for i, col in enumerate(names):
+                sig[col] = arr[:, i]
+                units[col] = block_units.get(name, "")
     result.signals = sig
     result.units = units
     return result

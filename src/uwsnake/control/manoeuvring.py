@@ -1,0 +1,76 @@
+"""Stage 2 of the VHC manoeuvring controller (thesis Ch. 4): heading (4.5) and speed (4.6) control."""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Mapping
+
+import numpy as np
+
+from ..sim.blocks import AbstractBlock
+from .vhc import wrap_angle
+
+__all__ = ["HeadingController", "SpeedController"]
+
+
+class HeadingController(AbstractBlock):
+    """Heading controller (4.5): ``u_φ0 = −(1/ε)(θ̃̇_N + k_n θ̃_N) − k_1 φ0 − k_2 φ̇0``, θ̃_N = θ_N − θ_ref.
+
+    The heading error is wrapped to (−π, π] (θ_ref comes from a four-quadrant ``atan2``).
+    Inputs ``theta_head``, ``theta_head_dot``, ``theta_ref``, ``dtheta_ref``, ``phi0``, ``phi0_dot``.
+    """
+
+    name = "heading_control"
+    input_names = ("theta_head", "theta_head_dot", "theta_ref", "dtheta_ref", "phi0", "phi0_dot")
+    output_names = ("u_phi0", "heading_error")
+    feedthrough = True
+
+    def __init__(self, *, epsilon: float = 0.01, k_n: float = 10.0, k_1: float = 0.1, k_2: float = 0.1) -> None:
+        for key, v in (("control.epsilon", epsilon), ("control.k_n", k_n), ("control.k_1", k_1),
+                       ("control.k_2", k_2)):
+            if not (math.isfinite(v) and v > 0):
+                raise ValueError(f"{key} = {v!r}: must be a finite number > 0")
+        self.epsilon, self.k_n, self.k_1, self.k_2 = float(epsilon), float(k_n), float(k_1), float(k_2)
+
+    def outputs(self, t: float, x: np.ndarray, u: Mapping[str, Any]) -> dict[str, Any]:
+        e = wrap_angle(u["theta_head"] - u["theta_ref"])
+        de = u["theta_head_dot"] - u["dtheta_ref"]
+        return {"u_phi0": -(de + self.k_n * e) / self.epsilon - self.k_1 * u["phi0"] - self.k_2 * u["phi0_dot"],
+                "heading_error": e}
+
+
+class SpeedController(AbstractBlock):
+    """Speed controller (4.6): ``u_λ = −k_z(λ̇ + k_λ Δv)``, Δv = v_t,rel − v_ref (4.4).
+
+    With the + phase convention the robot swims forwards for λ̇ > 0, and (4.6) settles where
+    ``λ̇ = k_λ (v_ref − v_t,rel)``: a steady speed offset (Remark 4.3). The optional integral
+    action (the improvement Section 4.5 proposes) adds ``k_i ∫Δv`` inside the bracket,
+    ``u_λ = −k_z(λ̇ + k_λ Δv + k_i q)``, ``q̇ = Δv``, whose equilibrium has Δv = 0.
+
+    Inputs ``v_rel`` (head-frame relative velocity, first component v_t,rel), ``v_ref``,
+    ``lambda_dot``. State ``speed_integral`` (only with ``k_i > 0``).
+    """
+
+    name = "speed_control"
+    input_names = ("v_rel", "v_ref", "lambda_dot")
+    output_names = ("u_lambda",)
+    feedthrough = True
+
+    def __init__(self, *, k_z: float = 1.0, k_lambda: float = 22.5, k_i: float = 0.0) -> None:
+        for key, v in (("control.k_z", k_z), ("control.k_lambda", k_lambda)):
+            if not (math.isfinite(v) and v > 0):
+                raise ValueError(f"{key} = {v!r}: must be a finite number > 0")
+        if not (math.isfinite(k_i) and k_i >= 0):
+            raise ValueError(f"control.k_speed_integral = {k_i!r}: must be a finite number >= 0")
+        self.k_z, self.k_lambda, self.k_i = float(k_z), float(k_lambda), float(k_i)
+        self.state_names = ("speed_integral",) if self.k_i > 0 else ()
+
+    def derivatives(self, t: float, x: np.ndarray, u: Mapping[str, Any]) -> np.ndarray:
+        if not self.state_names:
+            return np.zeros(0)
+        return np.array([u["v_rel"][0] - u["v_ref"]])
+
+    def outputs(self, t: float, x: np.ndarray, u: Mapping[str, Any]) -> dict[str, Any]:
+        dv = u["v_rel"][0] - u["v_ref"]
+        q = x[0] if self.state_names else 0.0
+        return {"u_lambda": -self.k_z * (u["lambda_dot"] + self.k_lambda * dv + self.k_i * q)}

@@ -556,12 +556,15 @@ def path_following_figure(result: Result, metrics: Mapping[str, float] | None = 
     return fig
 
 
-def _draw_implicit_path(ax: Axes, path, xlim, ylim, n: int = 300) -> None:
+def _draw_implicit_path(ax: Axes, path, xlim, ylim, n: int = 200) -> None:
     """Draw the zero level set of ``path.h`` over the given window."""
     xs = np.linspace(*xlim, n)
     ys = np.linspace(*ylim, n)
     X, Y = np.meshgrid(xs, ys)
-    Z = np.vectorize(lambda a, b: path.h((a, b)))(X, Y)
+    if hasattr(path, "fields"):
+        Z = path.fields(np.column_stack([X.ravel(), Y.ravel()]))[0].reshape(X.shape)
+    else:
+        Z = np.vectorize(lambda a, b: path.h((a, b)))(X, Y)
     ax.contour(X, Y, Z, levels=[0.0], colors="k", linestyles="--", linewidths=0.8)
 
 

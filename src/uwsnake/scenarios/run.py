@@ -120,8 +120,10 @@ class RunScenario:
             gains = JointGains(jc.number("kp", 20.0), jc.number("kd", 5.0))
         except ValueError as exc:
             raise ScenarioError(str(exc)) from None
-        ff = (jc.number("k_u_lambda", 0.01, ge=0), jc.number("k_u_phi", 0.01, ge=0)) if joint_kind == "pd" \
-            else (0.0, 0.0)
+        # the feed-forward gains of (4.3); read (and validated) always, used by the PD law only
+        ff = (jc.number("k_u_lambda", 0.01, ge=0), jc.number("k_u_phi", 0.01, ge=0))
+        if joint_kind != "pd":
+            ff = (0.0, 0.0)
         jc.finish()
 
         ini = top.table("initial")

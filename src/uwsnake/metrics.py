@@ -7,7 +7,7 @@ from scipy.integrate import trapezoid
 
 from .sim.simulate import Result
 
-__all__ = ["time_average", "run_metrics", "path_following_metrics", "vhc_metrics"]
+__all__ = ["time_average", "run_metrics", "path_following_metrics", "vhc_metrics", "set_based_metrics"]
 
 
 def time_average(t: np.ndarray, y: np.ndarray, t0: float, t1: float | None = None) -> float:
@@ -106,3 +106,21 @@ def vhc_metrics(result: Result, *, current, settle_fraction: float = 0.25) -> di
                                          float(result["current_estimate_y"][-1])]
         out["current_estimate_error_final"] = float(np.hypot(ex[-1], ey[-1]))
     return out
+
+
+def set_based_metrics(result: Result, *, settle_fraction: float = 0.1) -> dict[str, float | list[float]]:
+    """Minimum clearance, switches (count and times, from the guidance's held states) and the
+    cross-track error over the last ``settle_fraction`` of the run."""
+    t = result.t
+    if len(t) < 2 or "clearance" not in result.signals:
+        return {}
+    n_sw = result["switches"]
+    idx = np.flatnonzero(np.diff(n_sw) > 0) + 1
+    times = sorted({float(v) for v in result["t_switch"][idx]})
+    t0 = t[-1] - settle_fraction * (t[-1] - t[0])
+    i_min = int(np.argmin(result["clearance"]))
+    return {"min_clearance": float(result["clearance"][i_min]), "min_clearance_time": float(t[i_min]),
+            "n_switches": int(n_sw[-1]), "switch_times": times,
+            "time_in_avoidance": float(np.sum(np.diff(t) * (result["mode"][:-1] == 2))),
+            "cross_track_error_final": float(result["cross_track_error"][-1]),
+            "cross_track_error_rms_end": float(np.sqrt(time_average(t, result["cross_track_error"] ** 2, t0)))}

@@ -41,6 +41,7 @@ __all__ = [
     "gait_map_figure",
     "path_following_figure",
     "manoeuvring_figure",
+    "obstacle_figure",
 ]
 
 _JOINT = re.compile(r"^phi_(\d+)$")
@@ -627,5 +628,66 @@ def manoeuvring_figure(result: Result, path=None) -> Figure:
         ax.grid(alpha=0.3)
         if ax is not axs[0, 0]:
             ax.set_xlabel("time [s]")
+    fig.suptitle(_title(result))
+    return fig
+
+
+def obstacle_figure(result: Result, guidance, metrics: Mapping | None = None) -> Figure:
+    """The panels of Figs. 6.4–6.6: (a) path with the r_s and r_m circles, (b) θ_ref and θ_N with
+    the switching times, (c) φ0, plus (d) the clearance.
+
+    ``guidance`` is the scenario's set-based spec (path and obstacles).
+    """
+    from matplotlib.patches import Circle as _Circle
+    metrics = dict(metrics or {})
+    fig = Figure(figsize=(12, 8), layout="constrained")
+    gs = fig.add_gridspec(2, 3)
+    a = fig.add_subplot(gs[0, :])
+    t = result.t
+    px, py = _signal(result, "p_x"), _signal(result, "p_y")
+    mode = result.signals.get("mode")
+    a.plot(px, py, lw=1.0, color="C0", label="CM")
+    if mode is not None:
+        avoid = np.where(mode == 2, py, np.nan)
+        a.plot(px, avoid, lw=2.0, color="C3", label="CM in obstacle avoidance")
+    for i, o in enumerate(guidance.obstacles):
+        a.add_patch(_Circle(o.centre, o.safe_radius, color="0.7", alpha=0.6, label="safe radius r_s" if i == 0 else None))
+        a.add_patch(_Circle(o.centre, o.mode_change_radius, fill=False, ls="--", color="k", lw=0.8,
+                            label="mode change radius r_m" if i == 0 else None))
+    gamma = guidance.direction
+    p0 = np.asarray(guidance.point)
+    s_along = (px - p0[0]) * np.cos(gamma) + (py - p0[1]) * np.sin(gamma)
+    ends = np.array([s_along.min() - 1.0, s_along.max() + 1.0])
+    a.plot(p0[0] + ends * np.cos(gamma), p0[1] + ends * np.sin(gamma), "k:", lw=0.8, label="path")
+    a.set_aspect("equal", adjustable="datalim")
+    a.set_xlabel("x [m]")
+    a.set_ylabel("y [m]")
+    a.set_title("(a) path, safe circles (grey) and mode change circles (dashed)", loc="left")
+    a.legend(fontsize=8, loc="upper right")
+    deg = 180.0 / np.pi
+    b = fig.add_subplot(gs[1, 0])
+    b.plot(t, _signal(result, "theta_head") * deg, lw=0.6, label="θ_N")
+    if "theta_ref" in result.signals:
+        b.plot(t, result["theta_ref"] * deg, lw=1.2, label="θ_ref (6.5), smoothed (6.7)")
+    c = fig.add_subplot(gs[1, 1])
+    if "phi0" in result.signals:
+        c.plot(t, result["phi0"] * deg, lw=0.8)
+    d = fig.add_subplot(gs[1, 2])
+    if "clearance" in result.signals:
+        d.plot(t, result["clearance"], lw=1.0)
+        d.axhline(0.0, color="k", lw=0.8)
+    for ax in (b, c, d):
+        for ts in metrics.get("switch_times", []):
+            ax.axvline(ts, color="k", ls="--", lw=0.6)
+        ax.set_xlabel("time [s]")
+        ax.grid(alpha=0.3)
+    a.grid(alpha=0.3)
+    b.set_ylabel("heading [deg]")
+    b.set_title("(b) heading and reference (dashed: switches)", loc="left")
+    b.legend(fontsize=8)
+    c.set_ylabel("φ0 [deg]")
+    c.set_title("(c) joint offset φ0", loc="left")
+    d.set_ylabel("clearance [m]")
+    d.set_title("(d) clearance: distance to centre − r_s", loc="left")
     fig.suptitle(_title(result))
     return fig

@@ -8,7 +8,7 @@ from pathlib import Path
 from typing import Any, Callable
 
 from .io import write_summary, write_timeseries
-from .metrics import path_following_metrics, run_metrics, vhc_metrics
+from .metrics import path_following_metrics, run_metrics, set_based_metrics, vhc_metrics
 from .scenarios.run import RunScenario, build_loop
 from .sim.logging import log_signals
 from .sim.simulate import Result, simulate
@@ -45,6 +45,8 @@ def simulate_scenario(sc: RunScenario, *, progress: Callable[[float], None] | No
         result.signals["path_error"] = np.array([path.distance((x, y)) for x, y in zip(result["p_x"], result["p_y"])])
         result.units["path_error"] = "m"
         metrics.update(vhc_metrics(result, current=sc.current))
+    elif sc.set_based:
+        metrics.update(set_based_metrics(result))
     elif sc.guidance is not None:
         metrics.update(path_following_metrics(result, path_angle=sc.guidance.direction, current=sc.current))
     metrics["wall_time_s"] = wall
@@ -68,6 +70,9 @@ def execute_run(sc: RunScenario, out_dir: Path, *, progress: Callable[[float], N
         if sc.vhc:
             fig = plotting.manoeuvring_figure(res, sc.guidance.path)
             out.files.append(plotting.save_figure(fig, out_dir / "manoeuvring.png"))
+        elif sc.set_based:
+            fig = plotting.obstacle_figure(res, sc.guidance, out.metrics)
+            out.files.append(plotting.save_figure(fig, out_dir / "obstacle_avoidance.png"))
         elif sc.guidance is not None:
             fig = plotting.path_following_figure(res, out.metrics)
             out.files.append(plotting.save_figure(fig, out_dir / "path_following.png"))

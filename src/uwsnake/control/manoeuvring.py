@@ -74,3 +74,31 @@ class SpeedController(AbstractBlock):
         dv = u["v_rel"][0] - u["v_ref"]
         q = x[0] if self.state_names else 0.0
         return {"u_lambda": -self.k_z * (u["lambda_dot"] + self.k_lambda * dv + self.k_i * q)}
+
+
+class HeadingPD(AbstractBlock):
+    """PD heading controller (6.8): ``φ0 = −k_p (θ_N − θ_ref) − k_d (θ̇_N − θ̇_ref)``, saturated at ±φ0,max.
+
+    The angle difference is wrapped to (−π, π]. Inputs ``theta_head``, ``theta_head_dot``,
+    ``theta_ref``, ``dtheta_ref``; outputs ``phi0``, ``dphi0``, ``ddphi0`` (the derivatives are 0:
+    the offset goes to the joint references as it is, as in Section 6.4.1).
+    """
+
+    name = "heading_control"
+    input_names = ("theta_head", "theta_head_dot", "theta_ref", "dtheta_ref")
+    output_names = ("phi0", "dphi0", "ddphi0", "phi0_unsaturated")
+    feedthrough = True
+
+    def __init__(self, *, k_p: float = 0.56, k_d: float = 0.03, limit: float = math.radians(20.0)) -> None:
+        for key, v in (("control.k_p", k_p), ("control.k_d", k_d)):
+            if not (math.isfinite(v) and v >= 0):
+                raise ValueError(f"{key} = {v!r}: must be a finite number >= 0")
+        if not limit > 0:
+            raise ValueError(f"control.offset_limit = {limit!r}: must be > 0")
+        self.k_p, self.k_d, self.limit = float(k_p), float(k_d), float(limit)
+
+    def outputs(self, t: float, x: np.ndarray, u: Mapping[str, Any]) -> dict[str, Any]:
+        raw = (-self.k_p * wrap_angle(u["theta_head"] - u["theta_ref"])
+               - self.k_d * (u["theta_head_dot"] - u["dtheta_ref"]))
+        return {"phi0": min(max(raw, -self.limit), self.limit), "dphi0": 0.0, "ddphi0": 0.0,
+                "phi0_unsaturated": raw}

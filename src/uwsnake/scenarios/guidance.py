@@ -212,3 +212,99 @@ def read_vhc_control(tab: TableReader) -> VHCControlSpec:
                           lambda_dot0=tab.angle("lambda_dot0", math.pi / 2, unit="deg_s"))
     tab.finish()
     return spec
+
+
+# ---------------------------------------------------------------------------------------------
+# Chapter 6: set-based path following with obstacle avoidance
+
+
+@dataclass(frozen=True)
+class SetBasedSpec:
+    """``[guidance] kind = "set_based"`` (Algorithm 1, (6.4)–(6.7))."""
+
+    point: tuple[float, float]
+    direction: float
+    obstacles: tuple[Any, ...]
+    path_gain: float
+    circle_gain: float
+    path_speed: float
+    circle_speed: float
+    smoothing_gain: float
+    smoothing_delay: float
+    sample_period: float
+    current_compensation: bool
+
+    def config(self) -> dict[str, Any]:
+        d = {k: v for k, v in self.__dict__.items() if k not in ("obstacles", "point", "direction")}
+        return {"kind": "set_based", "path": {"kind": "line", "point": list(self.point), "direction": self.direction},
+                "obstacles": [{"centre": list(o.centre), "safe_radius": o.safe_radius,
+                               "mode_change_radius": o.mode_change_radius} for o in self.obstacles], **d}
+
+
+@dataclass(frozen=True)
+class HeadingPDSpec:
+    """``[control] kind = "heading_pd"`` (6.8) with the θ_ref filter (3.13)."""
+
+    k_p: float
+    k_d: float
+    offset_limit: float
+    reference_omega: float
+    reference_zeta: float
+
+    def config(self) -> dict[str, Any]:
+        return {"kind": "heading_pd", **self.__dict__}
+
+
+def read_set_based(tab: TableReader, robot: RobotParameters, start) -> SetBasedSpec:
+    from ..guidance.set_based import Obstacle, check_layout
+    tab.choice("kind", ("set_based",))
+    path = tab.table("path")
+    path.choice("kind", ("line",), "line")
+    point = tuple(path.vector("point", 2, [0.0, 0.0]))
+    direction = path.angle("direction", 0.0)
+    path.finish()
+    default_margin = tab.number("mode_change_margin", 1.0, gt=0)
+    obstacles = []
+    entries = tab.tables("obstacles")
+    if not entries:
+        raise ScenarioError("guidance.obstacles: at least one [[guidance.obstacles]] entry (centre and radius or "
+                            "safe_radius) is required")
+    for e in entries:
+        centre = tuple(e.vector("centre", 2))
+        if e.has("radius") and e.has("safe_radius"):
+            raise ScenarioError(f"{e.path}: give radius (r_o) or safe_radius (r_s), not both")
+        if e.has("safe_radius"):
+            r_s = e.number("safe_radius", gt=0)
+            e.known.append("radius")
+        else:
+            r_o = e.number("radius", gt=0)
+            e.known.append("safe_radius")
+            r_s = r_o + robot.body_length / 2.0                    # Remark 6.3
+        r_m = e.number("mode_change_radius", r_s + default_margin, gt=0)
+        e.finish()
+        obstacles.append(Obstacle(centre=centre, safe_radius=r_s, mode_change_radius=r_m))
+    try:
+        check_layout(obstacles, start)
+    except ValueError as exc:
+        raise ScenarioError(str(exc)) from None
+    spec = SetBasedSpec(point=point, direction=direction, obstacles=tuple(obstacles),
+                        path_gain=tab.number("path_gain", 0.02, gt=0), circle_gain=tab.number("circle_gain", 0.012, gt=0),
+                        path_speed=tab.number("path_speed", 0.05, gt=0),
+                        circle_speed=tab.number("circle_speed", 0.05, gt=0),
+                        smoothing_gain=tab.number("smoothing_gain", 0.8, gt=0),
+                        smoothing_delay=tab.number("smoothing_delay", 2.0, ge=0),
+                        sample_period=tab.number("sample_period", 0.1, gt=0),
+                        current_compensation=tab.boolean("current_compensation", False))
+    tab.finish()
+    return spec
+
+
+def read_heading_pd(tab: TableReader) -> HeadingPDSpec:
+    tab.choice("kind", ("heading_pd",), "heading_pd")
+    ref = tab.table("reference_filter")
+    spec = HeadingPDSpec(k_p=tab.number("k_p", 0.56, ge=0), k_d=tab.number("k_d", 0.03, ge=0),
+                         offset_limit=tab.angle("offset_limit", math.radians(20.0), gt=0),
+                         reference_omega=ref.number("omega", math.pi / 2, gt=0), reference_zeta=ref.number("zeta", 1.0, gt=0))
+    ref.finish()
+    tab.finish()
+    return spec

@@ -21,9 +21,9 @@ from ..models import MODELS, FluidModel
 from ..params import PropulsionWarning, RobotParameters, robot_from_mapping
 from ..sim.blocks import AbstractBlock, ClosedLoop
 from ..sim.simulate import BACKENDS, SOLVERS, SolverOptions
-from .guidance import (ILOSSpec, ObserverSpec, OrientationControlSpec, VectorFieldSpec, VHCControlSpec,
-                       read_guidance, read_observer, read_orientation_control, read_path_following,
-                       read_vhc_control)
+from .guidance import (HeadingPDSpec, ILOSSpec, ObserverSpec, OrientationControlSpec, SetBasedSpec,
+                       VectorFieldSpec, VHCControlSpec, read_guidance, read_heading_pd, read_observer,
+                       read_orientation_control, read_path_following, read_set_based, read_vhc_control)
 from .reader import ScenarioError, TableReader
 
 __all__ = ["RunScenario", "GaitSpec", "build_loop"]
@@ -63,11 +63,16 @@ class RunScenario:
     fluid: FluidModel
     average_from: float
     warnings: tuple[str, ...] = field(default=())
-    guidance: ILOSSpec | VectorFieldSpec | None = None
-    control: OrientationControlSpec | VHCControlSpec | None = None
+    guidance: ILOSSpec | VectorFieldSpec | SetBasedSpec | None = None
+    control: OrientationControlSpec | VHCControlSpec | HeadingPDSpec | None = None
     observer: ObserverSpec | None = None
     joint_kind: str = "feedback_linearizing"
     feedforward_gains: tuple[float, float] = (0.01, 0.01)
+
+    @property
+    def set_based(self) -> bool:
+        """Set-based path following with obstacle avoidance (Chapter 6)."""
+        return isinstance(self.guidance, SetBasedSpec)
 
     @property
     def vhc(self) -> bool:
@@ -102,7 +107,9 @@ class RunScenario:
         cur.finish()
 
         g_raw = data.get("guidance", {})
-        vhc = isinstance(g_raw, Mapping) and g_raw.get("kind") == "path_following"
+        g_kind = g_raw.get("kind") if isinstance(g_raw, Mapping) else None
+        vhc = g_kind == "path_following"
+        set_based = g_kind == "set_based"
         gtab = top.table("gait")
         if vhc:
             for k in ("frequency", "frequency_deg_s"):
@@ -151,6 +158,7 @@ class RunScenario:
         if model != "complex" and (not fluid.linear_drag or not fluid.quadratic_drag or not fluid.fluid_torque):
             raise ScenarioError(f"fluid: only the complex model has switchable fluid effects (model = {model!r})")
 
+        # the initial pose is needed by the set-based layout checks, so it is read before guidance
         ctab = top.table("control")
         control = None
         observer = None
@@ -158,14 +166,22 @@ class RunScenario:
             guidance = read_path_following(top.table("guidance"))
             control = read_vhc_control(ctab)
             observer = read_observer(top.table("observer"))
+        elif set_based:
+            guidance = read_set_based(top.table("guidance"), robot, position)
+            control = read_heading_pd(ctab)
+            otab = top.table("observer")
+            if guidance.current_compensation:
+                observer = read_observer(otab)
+            elif otab.data:
+                raise ScenarioError("observer: set guidance.current_compensation = true to use the current observer")
         else:
             guidance = read_guidance(top.table("guidance"))
             if top.table("observer").data:
                 raise ScenarioError("observer: the current observer belongs to [guidance] kind = \"path_following\"")
-        if vhc:
+        if vhc or set_based:
             if gait.offset.default != 0.0 or gait.offset.segments:
-                raise ScenarioError("gait.offset / gait.offset_schedule: with virtual holonomic constraints the "
-                                    "heading controller sets the joint offset; remove them")
+                raise ScenarioError("gait.offset / gait.offset_schedule: with [guidance] the heading controller "
+                                    "sets the joint offset; remove them")
         elif guidance is not None:
             control = read_orientation_control(ctab, model, robot)
             if gait.offset.default != 0.0 or gait.offset.segments:
@@ -173,8 +189,11 @@ class RunScenario:
                                     "sets the joint offset; remove them")
         elif ctab.data:
             raise ScenarioError("control: a [control] table needs a [guidance] table (kind = \"integral_los\")")
-        if guidance is not None and not vhc:
+        if isinstance(guidance, ILOSSpec):
             caught.extend(_hopeless(model, robot, gait, current))
+        if set_based and any(current) and not guidance.current_compensation:
+            caught.append("current.velocity: set-based guidance assumes no current (Assumption 12); consider "
+                          "guidance.current_compensation = true")
 
         met = top.table("metrics")
         average_from = met.number("average_from", min(10.0, 0.25 * duration), ge=0)
@@ -293,6 +312,8 @@ def build_loop(sc: RunScenario) -> ClosedLoop:
     g = sc.gait
     if sc.vhc:
         return ClosedLoop(_vhc_blocks(sc, model), name=sc.name)
+    if sc.set_based:
+        return ClosedLoop(_set_based_blocks(sc, model) + [joint_controller_for(model, sc.gains), model], name=sc.name)
     if sc.guidance is None:
         gait = SinusoidalGait(g.amplitude, np.asarray(g.profile), g.frequency, g.phase_shift, g.offset)
         return ClosedLoop([gait, joint_controller_for(model, sc.gains), model], name=sc.name)
@@ -330,6 +351,37 @@ def _ilos_blocks(sc: RunScenario, model) -> list:
                                   cutoff_hz=cs.offset_cutoff_hz)
     gait = OffsetInputGait(g.amplitude, np.asarray(g.profile), g.frequency, g.phase_shift)
     return blocks + [shaper, gait]
+
+
+def _set_based_blocks(sc: RunScenario, model) -> list:
+    """Sensors, [observer], Algorithm 1 (sampled), θ_ref filter (3.13), heading PD (6.8), gait (6.1)."""
+    from ..control.filters import ThirdOrderReferenceFilter
+    from ..control.manoeuvring import HeadingPD
+    from ..gaits import OffsetInputGait
+    from ..guidance import StraightLine
+    from ..guidance.set_based import SetBasedGuidance
+    from ..observers import CurrentObserver
+    from ..sensors import IdealSensors
+    gs, cs, g = sc.guidance, sc.control, sc.gait
+    blocks = [IdealSensors(model)]
+    if gs.current_compensation:
+        obs = sc.observer
+        z0 = obs.z0 if obs.z0 is not None else (
+            np.asarray(obs.initial_estimate if obs.initial_estimate is not None else (0.0, 0.0))
+            - obs.gain * np.asarray(sc.position))
+        blocks.append(CurrentObserver(gain=obs.gain, z0=z0))
+    blocks += [
+        SetBasedGuidance(StraightLine(gs.point, gs.direction), gs.obstacles, path_gain=gs.path_gain,
+                         circle_gain=gs.circle_gain, path_speed=gs.path_speed, circle_speed=gs.circle_speed,
+                         smoothing_gain=gs.smoothing_gain, smoothing_delay=gs.smoothing_delay,
+                         sample_period=gs.sample_period, current_compensation=gs.current_compensation),
+        ThirdOrderReferenceFilter("theta_ref_filter", input="theta_ref",
+                                  outputs=("theta_ref_filtered", "dtheta_ref", "ddtheta_ref"),
+                                  omega=cs.reference_omega, zeta=cs.reference_zeta, x0=sc.heading),
+        HeadingPD(k_p=cs.k_p, k_d=cs.k_d, limit=cs.offset_limit),
+        OffsetInputGait(g.amplitude, np.asarray(g.profile), g.frequency, g.phase_shift),
+    ]
+    return blocks
 
 
 def _vhc_blocks(sc: RunScenario, model) -> list:

@@ -46,6 +46,9 @@ class AbstractBlock(ABC):
     input_names: tuple[str, ...] = ()
     output_names: tuple[str, ...] = ()
     feedthrough: bool = True
+    #: Sampled blocks set a period (s): :meth:`update` then runs at t0, t0 + T, t0 + 2T, …, and
+    #: the states it changes are held (zero derivative) in between — a zero-order hold.
+    sample_period: float | None = None
 
     def initial_state(self) -> np.ndarray:
         """Initial state, shape ``(len(state_names),)``."""
@@ -62,6 +65,10 @@ class AbstractBlock(ABC):
     def breakpoints(self, t0: float, t1: float) -> list[float]:
         """Times in (t0, t1) where the block's inputs or dynamics jump (the solver restarts there)."""
         return []
+
+    def update(self, t: float, x: np.ndarray, u: Mapping[str, Any]) -> np.ndarray:
+        """Discrete update of a sampled block at a sample instant: the new state vector."""
+        return x
 
 
 class ClosedLoop(AbstractBlock):
@@ -101,6 +108,10 @@ class ClosedLoop(AbstractBlock):
         self.state_names = tuple(f"{b.name}.{s}" for b in self.blocks for s in b.state_names)
         self.output_names = tuple(producer)
         self._stateful = tuple(b for b in self.blocks if b.state_names)
+        self._sampled = tuple(b for b in self.blocks if b.sample_period is not None)
+        for b in self._sampled:
+            if not (b.sample_period > 0):
+                raise WiringError(f"block {b.name!r}: sample_period = {b.sample_period!r} must be > 0")
 
     def _evaluation_order(self, producer: Mapping[str, AbstractBlock]) -> tuple[AbstractBlock, ...]:
         order: list[AbstractBlock] = []
@@ -158,3 +169,29 @@ class ClosedLoop(AbstractBlock):
 
     def breakpoints(self, t0: float, t1: float) -> list[float]:
         return sorted({bp for b in self.blocks for bp in b.breakpoints(t0, t1) if t0 < bp < t1})
+
+    @property
+    def sampled(self) -> bool:
+        """Whether any block has discrete updates."""
+        return bool(self._sampled)
+
+    def sample_times(self, t0: float, t1: float) -> list[float]:
+        """Sample instants in [t0, t1) of all sampled blocks (each from its own period, starting at t0)."""
+        times: set[float] = set()
+        for b in self._sampled:
+            k = np.arange(0, int(np.floor((t1 - t0) / b.sample_period + 1e-9)) + 1)
+            times.update(float(v) for v in t0 + k * b.sample_period if v < t1 - 1e-12)
+        return sorted(times)
+
+    def update(self, t: float, x: np.ndarray, u: Mapping[str, Any] | None = None, *, t0: float = 0.0) -> np.ndarray:
+        """Apply the discrete updates of the blocks whose sample instant is ``t`` (periods counted from ``t0``)."""
+        due = [b for b in self._sampled
+               if abs((t - t0) / b.sample_period - round((t - t0) / b.sample_period)) < 1e-7]
+        if not due:
+            return x
+        sig = self.signals(t, x)
+        x = np.array(x, dtype=float)
+        for b in due:
+            sl = self._slices[b.name]
+            x[sl] = b.update(t, x[sl], sig)
+        return x

@@ -83,21 +83,27 @@ def path_following_metrics(result: Result, *, path_angle: float, current, settle
     return out
 
 
-def vhc_metrics(result: Result, *, current, settle_fraction: float = 0.25) -> dict[str, float]:
-    """Path error, speed offset and current-estimate error over the last ``settle_fraction`` of a run."""
+def vhc_metrics(result: Result, *, current, settle_fraction: float = 0.25, path: bool = True) -> dict[str, float]:
+    """Path error, speed offset, heading error and current-estimate error over the last
+    ``settle_fraction`` of a run (``path=False``: Stage 2 alone, no path error)."""
     t = result.t
-    if len(t) < 2 or "path_error" not in result.signals:
+    if len(t) < 2 or (path and "path_error" not in result.signals):
         return {}
     t0 = t[-1] - settle_fraction * (t[-1] - t[0])
     mask = t >= t0
-    e = result["path_error"]
     out = {"settle_window_start": float(t0),
-           "path_error_mean": time_average(t, e, t0),
-           "path_error_rms": float(np.sqrt(time_average(t, e ** 2, t0))),
-           "path_error_max_abs": float(np.nanmax(np.abs(e[mask]))),
-           "path_error_final": float(e[-1]),
            "v_t_rel_mean": time_average(t, result["v_t_rel"], t0),
-           "v_ref_mean": time_average(t, result["v_ref"], t0)}
+           "v_ref_mean": time_average(t, result["v_ref"], t0),
+           "speed_mean": time_average(t, result["speed"], t0),
+           "lambda_dot_mean": time_average(t, result["lambda_dot"], t0)}
+    if "heading_error" in result.signals:
+        out["heading_error_mean"] = time_average(t, result["heading_error"], t0)
+    if path:
+        e = result["path_error"]
+        out.update({"path_error_mean": time_average(t, e, t0),
+                    "path_error_rms": float(np.sqrt(time_average(t, e ** 2, t0))),
+                    "path_error_max_abs": float(np.nanmax(np.abs(e[mask]))),
+                    "path_error_final": float(e[-1])})
     out["speed_offset"] = out["v_ref_mean"] - out["v_t_rel_mean"]
     if "current_estimate_x" in result.signals:
         ex = result["current_estimate_x"] - current[0]

@@ -39,12 +39,14 @@ def simulate_scenario(sc: RunScenario, *, progress: Callable[[float], None] | No
     log_signals(loop, result, block_outputs=block_outputs)
     result.config = sc.config()
     metrics = run_metrics(result, average_from=sc.average_from, n_joints=sc.robot.n_links - 1)
-    if sc.vhc:
+    if sc.path_following:
         import numpy as np
         path = sc.guidance.path
         result.signals["path_error"] = np.array([path.distance((x, y)) for x, y in zip(result["p_x"], result["p_y"])])
         result.units["path_error"] = "m"
         metrics.update(vhc_metrics(result, current=sc.current))
+    elif sc.vhc:
+        metrics.update(vhc_metrics(result, current=sc.current, path=False))
     elif sc.set_based:
         metrics.update(set_based_metrics(result))
     elif sc.guidance is not None:
@@ -68,7 +70,7 @@ def execute_run(sc: RunScenario, out_dir: Path, *, progress: Callable[[float], N
         fig = plotting.overview_figure(res)
         out.files.append(plotting.save_figure(fig, out_dir / "overview.png"))
         if sc.vhc:
-            fig = plotting.manoeuvring_figure(res, sc.guidance.path)
+            fig = plotting.manoeuvring_figure(res, sc.guidance.path if sc.path_following else None)
             out.files.append(plotting.save_figure(fig, out_dir / "manoeuvring.png"))
         elif sc.set_based:
             fig = plotting.obstacle_figure(res, sc.guidance, out.metrics)

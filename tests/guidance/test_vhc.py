@@ -148,11 +148,16 @@ def test_bad_vhc_input(capsys):
                          (["gait.frequency_deg_s=90"], "lambda_dot0"),
                          (["observer.gain=0"], "observer.gain = 0"),
                          (["guidance.path={kind='implicit',h='__import__(1)'}"], "guidance.path.h"),
-                         (["joint_control.kind='pd'", "guidance={}"], "joint_control.kind = 'pd'")):
+                         (["control.heading_ref_deg=30"], "control.heading_ref")):
         args = ["run", "vhc-circle", "--set", "duration=1"] + [a for s in sets for a in ("--set", s)]
         assert main(args) == 2, sets
         err = capsys.readouterr().err
         assert needle in err and err.count("\n") == 1, err
+
+
+def test_pd_body_shape_needs_vhc(capsys):
+    assert main(["run", "showcase", "--set", "joint_control.kind='pd'", "--set", "duration=1"]) == 2
+    assert "joint_control.kind = 'pd'" in capsys.readouterr().err
 
 
 def test_vhc_circle_converges_and_estimates_the_current(tmp_path):

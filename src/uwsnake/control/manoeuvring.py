@@ -48,29 +48,36 @@ class SpeedController(AbstractBlock):
     ``u_λ = −k_z(λ̇ + k_λ Δv + k_i q)``, ``q̇ = Δv``, whose equilibrium has Δv = 0.
 
     Inputs ``v_rel`` (head-frame relative velocity, first component v_t,rel), ``v_ref``,
-    ``lambda_dot``. State ``speed_integral`` (only with ``k_i > 0``).
+    ``lambda_dot``. State ``speed_integral`` (only with ``k_i > 0``). Before ``start_time`` the
+    output is 0 (λ̇ holds its initial value).
     """
+
+    def breakpoints(self, t0: float, t1: float) -> list[float]:
+        return [self.start_time] if t0 < self.start_time < t1 else []
 
     name = "speed_control"
     input_names = ("v_rel", "v_ref", "lambda_dot")
     output_names = ("u_lambda",)
     feedthrough = True
 
-    def __init__(self, *, k_z: float = 1.0, k_lambda: float = 22.5, k_i: float = 0.0) -> None:
+    def __init__(self, *, k_z: float = 1.0, k_lambda: float = 22.5, k_i: float = 0.0, start_time: float = 0.0) -> None:
         for key, v in (("control.k_z", k_z), ("control.k_lambda", k_lambda)):
             if not (math.isfinite(v) and v > 0):
                 raise ValueError(f"{key} = {v!r}: must be a finite number > 0")
         if not (math.isfinite(k_i) and k_i >= 0):
             raise ValueError(f"control.k_speed_integral = {k_i!r}: must be a finite number >= 0")
         self.k_z, self.k_lambda, self.k_i = float(k_z), float(k_lambda), float(k_i)
+        self.start_time = float(start_time)
         self.state_names = ("speed_integral",) if self.k_i > 0 else ()
 
     def derivatives(self, t: float, x: np.ndarray, u: Mapping[str, Any]) -> np.ndarray:
         if not self.state_names:
             return np.zeros(0)
-        return np.array([u["v_rel"][0] - u["v_ref"]])
+        return np.array([u["v_rel"][0] - u["v_ref"] if t >= self.start_time else 0.0])
 
     def outputs(self, t: float, x: np.ndarray, u: Mapping[str, Any]) -> dict[str, Any]:
+        if t < self.start_time:                   # Section 4.4.3: the controller starts after a delay
+            return {"u_lambda": 0.0}
         dv = u["v_rel"][0] - u["v_ref"]
         q = x[0] if self.state_names else 0.0
         return {"u_lambda": -self.k_z * (u["lambda_dot"] + self.k_lambda * dv + self.k_i * q)}
@@ -102,3 +109,30 @@ class HeadingPD(AbstractBlock):
                - self.k_d * (u["theta_head_dot"] - u["dtheta_ref"]))
         return {"phi0": min(max(raw, -self.limit), self.limit), "dphi0": 0.0, "ddphi0": 0.0,
                 "phi0_unsaturated": raw}
+
+
+class ConstantReferences(AbstractBlock):
+    """Constant heading and speed references for Stage 2 tested alone (Section 4.4.2, 4.4.3)."""
+
+    name = "guidance"
+    output_names = ("theta_ref", "dtheta_ref", "v_ref")
+    feedthrough = False
+
+    def __init__(self, *, heading: float = 0.0, speed: float = 0.05) -> None:
+        self.heading, self.speed = float(heading), float(speed)
+
+    def outputs(self, t: float, x: np.ndarray, u: Mapping[str, Any]) -> dict[str, Any]:
+        return {"theta_ref": self.heading, "dtheta_ref": 0.0, "v_ref": self.speed}
+
+
+class Disabled(AbstractBlock):
+    """A controller switched off: outputs zeros under the given names (e.g. ``u_phi0`` = 0)."""
+
+    feedthrough = False
+
+    def __init__(self, name: str, outputs: tuple[str, ...]) -> None:
+        self.name = name
+        self.output_names = tuple(outputs)
+
+    def outputs(self, t: float, x: np.ndarray, u: Mapping[str, Any]) -> dict[str, Any]:
+        return {k: 0.0 for k in self.output_names}

@@ -52,7 +52,8 @@ class VHCGait(AbstractBlock):
 
     ``φ̇_ref = Φ'(λ) λ̇ + b φ̇0``, ``φ̈_ref = −Φ(λ) λ̇² + Φ'(λ) u_λ + b u_φ0`` with
     ``Φ(λ) = [α g(i) sin(λ + (i−1)δ)]`` (erratum to (4.3): Φ includes the profile g(i)) and
-    ``b = [1 … 1]`` (Remark 4.2). Outputs also ``dphi_ref_dlambda`` = Φ'(λ).
+    ``b = [1 … 1]`` (Remark 4.2). Outputs also ``dphi_ref_dlambda`` = Φ'(λ). With ``phi0_limit``
+    the offset entering the references is saturated at ±φ0,max (Section 4.4.2).
     """
 
     name = "gait"
@@ -60,17 +61,24 @@ class VHCGait(AbstractBlock):
     output_names = ("phi_ref", "dphi_ref", "ddphi_ref", "dphi_ref_dlambda")
     feedthrough = True
 
-    def __init__(self, amplitude: float, profile: Sequence[float], phase_shift: float) -> None:
+    def __init__(self, amplitude: float, profile: Sequence[float], phase_shift: float, *,
+                 phi0_limit: float = math.inf) -> None:
         self._amp = float(amplitude) * np.asarray(profile, dtype=float)
         self._phase = np.arange(len(self._amp)) * float(phase_shift)
+        if not phi0_limit > 0:
+            raise ValueError(f"control.phi0_limit = {phi0_limit!r}: must be > 0")
+        self.phi0_limit = float(phi0_limit)
 
     def outputs(self, t: float, x: np.ndarray, u: Mapping[str, Any]) -> dict[str, Any]:
         arg = u["lambda"] + self._phase
         s = self._amp * np.sin(arg)
         c = self._amp * np.cos(arg)
         ld = u["lambda_dot"]
-        return {"phi_ref": s + u["phi0"], "dphi_ref": c * ld + u["phi0_dot"],
-                "ddphi_ref": -s * ld * ld + c * u["u_lambda"] + u["u_phi0"], "dphi_ref_dlambda": c}
+        phi0, dphi0, uphi = u["phi0"], u["phi0_dot"], u["u_phi0"]
+        if abs(phi0) > self.phi0_limit:          # saturated offset (Section 4.4.2): no rate through it
+            phi0, dphi0, uphi = math.copysign(self.phi0_limit, phi0), 0.0, 0.0
+        return {"phi_ref": s + phi0, "dphi_ref": c * ld + dphi0,
+                "ddphi_ref": -s * ld * ld + c * u["u_lambda"] + uphi, "dphi_ref_dlambda": c}
 
 
 class BodyShapeController(AbstractBlock):

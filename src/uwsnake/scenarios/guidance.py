@@ -173,9 +173,16 @@ class VHCControlSpec:
     k_lambda: float
     k_speed_integral: float
     lambda_dot0: float
+    heading_control: bool = True
+    speed_control: bool = True
+    heading_ref: float | None = None
+    speed_ref: float | None = None
+    phi0_limit: float = math.inf
+    speed_start_time: float = 0.0
 
     def config(self) -> dict[str, Any]:
-        return {"kind": "vhc", **self.__dict__}
+        return {"kind": "vhc", **{k: (None if isinstance(v, float) and math.isinf(v) else v)
+                                  for k, v in self.__dict__.items()}}
 
 
 def read_path_following(tab: TableReader) -> VectorFieldSpec:
@@ -191,6 +198,8 @@ def read_path_following(tab: TableReader) -> VectorFieldSpec:
 
 
 def read_observer(tab: TableReader) -> ObserverSpec:
+    """``[observer]``: ``enabled = false`` uses the known current instead of an estimate (as the
+    experiments of Section 4.4.5 did)."""
     enabled = tab.boolean("enabled", True)
     gain = tab.number("gain", 0.05, gt=0)
     z0 = tab.vector("z0", 2, None) if tab.has("z0") else None
@@ -203,13 +212,25 @@ def read_observer(tab: TableReader) -> ObserverSpec:
                         initial_estimate=None if est is None else tuple(est), enabled=enabled)
 
 
-def read_vhc_control(tab: TableReader) -> VHCControlSpec:
+def read_vhc_control(tab: TableReader, *, with_guidance: bool = True) -> VHCControlSpec:
+    """``[control] kind = "vhc"``. Without ``[guidance]`` (Stage 2 tested alone, Section 4.4.2–4.4.3)
+    the references are constant: ``heading_ref_deg`` and ``speed_ref`` (m/s)."""
     tab.choice("kind", ("vhc",), "vhc")
+    heading_ref = tab.angle("heading_ref", None)
+    speed_ref = tab.number("speed_ref", None, gt=0)
+    if with_guidance and (heading_ref is not None or speed_ref is not None):
+        raise ScenarioError("control.heading_ref / control.speed_ref: with [guidance] the references come from the "
+                            "path-following vector field; remove them or the [guidance] table")
     spec = VHCControlSpec(epsilon=tab.number("epsilon", 0.01, gt=0), k_n=tab.number("k_n", 10.0, gt=0),
                           k_1=tab.number("k_1", 0.1, gt=0), k_2=tab.number("k_2", 0.1, gt=0),
                           k_z=tab.number("k_z", 1.0, gt=0), k_lambda=tab.number("k_lambda", 22.5, gt=0),
                           k_speed_integral=tab.number("k_speed_integral", 0.0, ge=0),
-                          lambda_dot0=tab.angle("lambda_dot0", math.pi / 2, unit="deg_s"))
+                          lambda_dot0=tab.angle("lambda_dot0", math.pi / 2, unit="deg_s"),
+                          heading_control=tab.boolean("heading_control", True),
+                          speed_control=tab.boolean("speed_control", True),
+                          heading_ref=heading_ref, speed_ref=speed_ref,
+                          phi0_limit=tab.angle("phi0_limit", math.inf, gt=0),
+                          speed_start_time=tab.number("speed_start_time", 0.0, ge=0))
     tab.finish()
     return spec
 
@@ -306,5 +327,56 @@ def read_heading_pd(tab: TableReader) -> HeadingPDSpec:
                          offset_limit=tab.angle("offset_limit", math.radians(20.0), gt=0),
                          reference_omega=ref.number("omega", math.pi / 2, gt=0), reference_zeta=ref.number("zeta", 1.0, gt=0))
     ref.finish()
+    tab.finish()
+    return spec
+
+
+# ---------------------------------------------------------------------------------------------
+# The hardware-like loop (sampled control, position servos, motion-capture sensing)
+
+
+@dataclass(frozen=True)
+class HardwareSpec:
+    """``[hardware]``: sampled control, sensing and position servos (Sections 3.6.2, 4.4, 6.4.1)."""
+
+    enabled: bool
+    control_period: float
+    sensor_period: float
+    velocity_estimator: str
+    difference_interval: float
+    cutoff_hz: float
+    speed: str
+    head_frame_speed: bool
+    position_noise: float
+    angle_noise: float
+    seed: int
+    servo_gain: float
+    servo_damping: float
+    torque_limit: float
+    substeps: int
+
+    def config(self) -> dict[str, Any]:
+        return dict(self.__dict__)
+
+
+def read_hardware(tab: TableReader) -> HardwareSpec:
+    from ..hardware import VELOCITY_ESTIMATORS
+    enabled = tab.boolean("enabled", bool(tab.data))
+    spec = HardwareSpec(
+        enabled=enabled,
+        control_period=tab.number("control_period", 0.1, gt=0),
+        sensor_period=tab.number("sensor_period", 0.1, gt=0),
+        velocity_estimator=tab.choice("velocity_estimator", VELOCITY_ESTIMATORS, "finite_difference"),
+        difference_interval=tab.number("difference_interval", 2.0, gt=0),
+        cutoff_hz=tab.number("cutoff_hz", 0.2, gt=0),
+        speed=tab.choice("speed", ("relative_speed", "v_t_rel"), "relative_speed"),
+        head_frame_speed=tab.boolean("head_frame_speed", False),
+        position_noise=tab.number("position_noise", 0.0, ge=0),
+        angle_noise=tab.angle("angle_noise", 0.0, ge=0),
+        seed=tab.number("seed", 0, integer=True),
+        servo_gain=tab.number("servo_gain", 2.0, gt=0),
+        servo_damping=tab.number("servo_damping", 0.05, ge=0),
+        torque_limit=tab.number("torque_limit", 1.5, gt=0),
+        substeps=tab.number("substeps", 4, integer=True, ge=1))
     tab.finish()
     return spec

@@ -21,7 +21,7 @@ from ..models import MODELS, FluidModel
 from ..params import PropulsionWarning, RobotParameters, robot_from_mapping
 from ..sim.blocks import AbstractBlock, ClosedLoop
 from ..sim.simulate import BACKENDS, SOLVERS, SolverOptions
-from .guidance import (HeadingPDSpec, ILOSSpec, ObserverSpec, OrientationControlSpec, SetBasedSpec,
+from .guidance import (HardwareSpec, HeadingPDSpec, ILOSSpec, read_hardware, ObserverSpec, OrientationControlSpec, SetBasedSpec,
                        VectorFieldSpec, VHCControlSpec, read_guidance, read_heading_pd, read_observer,
                        read_orientation_control, read_path_following, read_set_based, read_vhc_control)
 from .reader import ScenarioError, TableReader
@@ -68,6 +68,7 @@ class RunScenario:
     observer: ObserverSpec | None = None
     joint_kind: str = "feedback_linearizing"
     feedforward_gains: tuple[float, float] = (0.01, 0.01)
+    hardware: HardwareSpec | None = None
 
     @property
     def set_based(self) -> bool:
@@ -76,8 +77,17 @@ class RunScenario:
 
     @property
     def vhc(self) -> bool:
-        """Path following with virtual holonomic constraints (Chapter 4)."""
+        """Control with virtual holonomic constraints (Chapter 4), with or without a path."""
+        return isinstance(self.control, VHCControlSpec)
+
+    @property
+    def path_following(self) -> bool:
+        """VHC path following along an implicit path (Chapter 4)."""
         return isinstance(self.guidance, VectorFieldSpec)
+
+    @property
+    def hardware_like(self) -> bool:
+        return self.hardware is not None and self.hardware.enabled
 
     # ------------------------------------------------------------------ parsing
     @classmethod
@@ -108,7 +118,9 @@ class RunScenario:
 
         g_raw = data.get("guidance", {})
         g_kind = g_raw.get("kind") if isinstance(g_raw, Mapping) else None
-        vhc = g_kind == "path_following"
+        c_raw = data.get("control", {})
+        c_kind = c_raw.get("kind") if isinstance(c_raw, Mapping) else None
+        vhc = g_kind == "path_following" or (not g_raw and c_kind == "vhc")
         set_based = g_kind == "set_based"
         gtab = top.table("gait")
         if vhc:
@@ -163,8 +175,10 @@ class RunScenario:
         control = None
         observer = None
         if vhc:
-            guidance = read_path_following(top.table("guidance"))
-            control = read_vhc_control(ctab)
+            with_guidance = bool(g_raw)
+            guidance = read_path_following(top.table("guidance")) if with_guidance else None
+            top.known.append("guidance")
+            control = read_vhc_control(ctab, with_guidance=with_guidance)
             observer = read_observer(top.table("observer"))
         elif set_based:
             guidance = read_set_based(top.table("guidance"), robot, position)
@@ -195,6 +209,8 @@ class RunScenario:
             caught.append("current.velocity: set-based guidance assumes no current (Assumption 12); consider "
                           "guidance.current_compensation = true")
 
+        hardware = read_hardware(top.table("hardware"))
+
         met = top.table("metrics")
         average_from = met.number("average_from", min(10.0, 0.25 * duration), ge=0)
         if average_from >= duration:
@@ -205,7 +221,7 @@ class RunScenario:
                    robot=robot, current=current, gait=gait, gains=gains, position=position, heading=heading,
                    solver=solver, fluid=fluid, average_from=average_from, warnings=tuple(caught),
                    guidance=guidance, control=control, observer=observer, joint_kind=joint_kind,
-                   feedforward_gains=ff)
+                   feedforward_gains=ff, hardware=hardware)
 
     # ------------------------------------------------------------------ output
     def config(self) -> dict[str, Any]:
@@ -235,6 +251,7 @@ class RunScenario:
             **({"guidance": self.guidance.config()} if self.guidance else {}),
             **({"control": self.control.config()} if self.control else {}),
             **({"observer": self.observer.config()} if self.observer else {}),
+            **({"hardware": self.hardware.config()} if self.hardware_like else {}),
         }
 
 
@@ -303,7 +320,34 @@ def _read_offset_value(tab: TableReader, key: str, model: str, amplitude: float,
 
 
 def build_loop(sc: RunScenario) -> ClosedLoop:
-    """The closed loop gait -> joint control -> model of a scenario (DESIGN.md §2)."""
+    """The closed loop of a scenario (DESIGN.md §2), in its ideal or hardware-like form."""
+    loop = _ideal_loop(sc)
+    return _hardware_loop(sc, loop) if sc.hardware_like else loop
+
+
+def _hardware_loop(sc: RunScenario, loop: ClosedLoop) -> ClosedLoop:
+    """Sampled sensors + sampled controller (zero-order hold) + position servos around the same stack."""
+    from ..hardware import SampledController, SampledSensors, ServoJoints
+    from ..models.base import AbstractRobotModel
+    from ..sensors import IdealSensors
+    hw = sc.hardware
+    model = next(b for b in loop.blocks if isinstance(b, AbstractRobotModel))
+    ideal = next((b for b in loop.blocks if isinstance(b, IdealSensors)), None) or IdealSensors(model)
+    probe = ideal.outputs(0.0, None, {"plant_state": model.initial_state()})
+    sensors = SampledSensors(model, period=hw.sensor_period, velocity=hw.velocity_estimator,
+                             interval=hw.difference_interval, cutoff_hz=hw.cutoff_hz, speed=hw.speed,
+                             head_frame_speed=hw.head_frame_speed, current=sc.current, epsilon=ideal.epsilon,
+                             position_noise=hw.position_noise, angle_noise=hw.angle_noise, seed=hw.seed)
+    stack = [b for b in loop.blocks if b is not model and b is not ideal and b.name != "joint_control"]
+    try:
+        controller = SampledController(stack, period=hw.control_period, probe=probe, substeps=hw.substeps)
+        servo = ServoJoints(model, gain=hw.servo_gain, damping=hw.servo_damping, torque_limit=hw.torque_limit)
+    except ValueError as exc:
+        raise ScenarioError(str(exc)) from None
+    return ClosedLoop([sensors, controller, servo, model], name=sc.name)
+
+
+def _ideal_loop(sc: RunScenario) -> ClosedLoop:
     cls = MODELS[sc.model]
     kwargs = dict(current=sc.current, position=sc.position, heading=sc.heading)
     if sc.model == "complex":
@@ -387,26 +431,35 @@ def _set_based_blocks(sc: RunScenario, model) -> list:
 def _vhc_blocks(sc: RunScenario, model) -> list:
     """Sensors, observer (4.10), vector field (4.13)-(4.15), heading (4.5) and speed (4.6) control,
     compensators (4.2), VHC gait (4.1), body-shape control (4.3) or (2.46), plant."""
-    from ..control.manoeuvring import HeadingController, SpeedController
+    from ..control.manoeuvring import ConstantReferences, Disabled, HeadingController, SpeedController
     from ..control.vhc import BodyShapeController, VHCCompensators, VHCGait
     from ..guidance.vector_field import PathFollowingGuidance
     from ..observers import CurrentObserver
     from ..sensors import IdealSensors
     gs, cs, obs, g = sc.guidance, sc.control, sc.observer, sc.gait
     blocks = [IdealSensors(model)]
-    if obs.enabled:
+    if gs is None:
+        pass                                    # constant references: no current estimate needed
+    elif obs.enabled:
         z0 = obs.z0 if obs.z0 is not None else (
             np.asarray(obs.initial_estimate if obs.initial_estimate is not None else (0.0, 0.0))
             - obs.gain * np.asarray(sc.position))
         blocks.append(CurrentObserver(gain=obs.gain, z0=z0))
+    else:                                       # Section 4.4.5: the known current replaces the observer
+        blocks.append(_KnownCurrent(np.asarray(sc.current)))
+    if gs is not None:
+        blocks.append(PathFollowingGuidance(gs.path, speed=gs.speed, k_tran=gs.k_tran, k_int=gs.k_int,
+                                            anti_windup=gs.anti_windup))
     else:
-        blocks.append(_KnownCurrent(np.zeros(2)))
+        blocks.append(ConstantReferences(heading=cs.heading_ref if cs.heading_ref is not None else sc.heading,
+                                         speed=cs.speed_ref if cs.speed_ref is not None else 0.05))
     blocks += [
-        PathFollowingGuidance(gs.path, speed=gs.speed, k_tran=gs.k_tran, k_int=gs.k_int, anti_windup=gs.anti_windup),
-        HeadingController(epsilon=cs.epsilon, k_n=cs.k_n, k_1=cs.k_1, k_2=cs.k_2),
-        SpeedController(k_z=cs.k_z, k_lambda=cs.k_lambda, k_i=cs.k_speed_integral),
+        HeadingController(epsilon=cs.epsilon, k_n=cs.k_n, k_1=cs.k_1, k_2=cs.k_2) if cs.heading_control
+        else Disabled("heading_control", ("u_phi0",)),
+        SpeedController(k_z=cs.k_z, k_lambda=cs.k_lambda, k_i=cs.k_speed_integral, start_time=cs.speed_start_time)
+        if cs.speed_control else Disabled("speed_control", ("u_lambda",)),
         VHCCompensators(lambda_dot0=cs.lambda_dot0),
-        VHCGait(g.amplitude, g.profile, g.phase_shift),
+        VHCGait(g.amplitude, g.profile, g.phase_shift, phi0_limit=cs.phi0_limit),
     ]
     if sc.joint_kind == "pd":
         blocks.append(BodyShapeController(model, kp=sc.gains.kp, kd=sc.gains.kd, k_u_lambda=sc.feedforward_gains[0],
@@ -417,7 +470,7 @@ def _vhc_blocks(sc: RunScenario, model) -> list:
 
 
 class _KnownCurrent(AbstractBlock):
-    """A constant current estimate (``[observer] enabled = false``: no compensation beyond it)."""
+    """The known current in place of an estimate (``[observer] enabled = false``, as Section 4.4.5)."""
 
     name = "observer"
     output_names = ("current_estimate",)

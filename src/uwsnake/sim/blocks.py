@@ -72,7 +72,7 @@ class AbstractBlock(ABC):
 
 
 class ClosedLoop(AbstractBlock):
-    """A diagram of blocks wired by signal name; itself a block without inputs.
+    """A diagram of blocks wired by signal name; itself a block (without inputs when closed).
 
     Parameters
     ----------
@@ -80,12 +80,15 @@ class ClosedLoop(AbstractBlock):
         The blocks. Each input signal must be produced by exactly one block.
     name
         Name of the loop.
+    external_inputs
+        Signals a sub-diagram receives from outside (a controller's measurements); they become
+        the diagram's ``input_names``. Empty for a closed loop.
     """
 
-    input_names = ()
-    feedthrough = False
+    feedthrough = True
 
-    def __init__(self, blocks: Sequence[AbstractBlock], *, name: str = "closed_loop") -> None:
+    def __init__(self, blocks: Sequence[AbstractBlock], *, name: str = "closed_loop",
+                 external_inputs: Sequence[str] = ()) -> None:
         self.name = name
         self.blocks = tuple(blocks)
         names = [b.name for b in self.blocks]
@@ -97,10 +100,15 @@ class ClosedLoop(AbstractBlock):
                 if s in producer:
                     raise WiringError(f"signal {s!r} is produced by both {producer[s].name!r} and {b.name!r}")
                 producer[s] = b
+        external = tuple(external_inputs)
+        for s in external:
+            if s in producer:
+                raise WiringError(f"external input {s!r} is also produced by block {producer[s].name!r}")
         for b in self.blocks:
             for s in b.input_names:
-                if s not in producer:
+                if s not in producer and s not in external:
                     raise WiringError(f"block {b.name!r} reads signal {s!r}, which no block produces")
+        self.input_names = external
         self._order = self._evaluation_order(producer)
         sizes = [len(b.state_names) for b in self.blocks]
         offsets = np.concatenate([[0], np.cumsum(sizes)]).astype(int)
@@ -125,7 +133,8 @@ class ClosedLoop(AbstractBlock):
             mark[b.name] = 1
             if b.feedthrough:
                 for s in b.input_names:
-                    visit(producer[s], path + (b.name,))
+                    if s in producer:
+                        visit(producer[s], path + (b.name,))
             mark[b.name] = 2
             order.append(b)
 
@@ -148,19 +157,19 @@ class ClosedLoop(AbstractBlock):
         parts = [np.asarray(b.initial_state(), dtype=float) for b in self.blocks]
         return np.concatenate(parts) if parts else np.zeros(0)
 
-    def signals(self, t: float, x: np.ndarray) -> dict[str, Any]:
-        """All signals of the loop at (t, x)."""
-        sig: dict[str, Any] = {}
+    def signals(self, t: float, x: np.ndarray, u: Mapping[str, Any] | None = None) -> dict[str, Any]:
+        """All signals of the loop at (t, x) (``u``: values of the external inputs of a sub-diagram)."""
+        sig: dict[str, Any] = dict(u) if u else {}
         sl = self._slices
         for b in self._order:
             sig.update(b.outputs(t, x[sl[b.name]], sig))
         return sig
 
     def outputs(self, t: float, x: np.ndarray, u: Mapping[str, Any] | None = None) -> dict[str, Any]:
-        return self.signals(t, x)
+        return self.signals(t, x, u)
 
     def derivatives(self, t: float, x: np.ndarray, u: Mapping[str, Any] | None = None) -> np.ndarray:
-        sig = self.signals(t, x)
+        sig = self.signals(t, x, u)
         sl = self._slices
         if len(self._stateful) == 1:
             b = self._stateful[0]
@@ -185,13 +194,15 @@ class ClosedLoop(AbstractBlock):
 
     def update(self, t: float, x: np.ndarray, u: Mapping[str, Any] | None = None, *, t0: float = 0.0) -> np.ndarray:
         """Apply the discrete updates of the blocks whose sample instant is ``t`` (periods counted from ``t0``)."""
-        due = [b for b in self._sampled
-               if abs((t - t0) / b.sample_period - round((t - t0) / b.sample_period)) < 1e-7]
+        due = {b.name for b in self._sampled
+               if abs((t - t0) / b.sample_period - round((t - t0) / b.sample_period)) < 1e-7}
         if not due:
             return x
-        sig = self.signals(t, x)
         x = np.array(x, dtype=float)
-        for b in due:
-            sl = self._slices[b.name]
-            x[sl] = b.update(t, x[sl], sig)
+        # in evaluation order, each with the signals as updated so far: a sampled controller sees
+        # the measurement its sampled sensor took at the same instant
+        for b in self._order:
+            if b.name in due:
+                sl = self._slices[b.name]
+                x[sl] = b.update(t, x[sl], self.signals(t, x, u))
         return x

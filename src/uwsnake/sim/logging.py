@@ -44,7 +44,10 @@ def log_signals(loop: ClosedLoop, result: Result, *, block_outputs: bool = True)
         if b is plant or not b.state_names:
             continue
         Xb = result.states[:, loop.state_slice(b.name)]
+        wanted = getattr(b, "log_states", None)
         for i, sname in enumerate(b.state_names):
+            if wanted is not None and sname not in wanted:
+                continue
             key = sname if sname not in sig and sum(sname in o.state_names for o in loop.blocks) == 1 \
                 else f"{b.name}_{sname}"
             sig[key] = Xb[:, i]
@@ -65,7 +68,7 @@ def log_signals(loop: ClosedLoop, result: Result, *, block_outputs: bool = True)
                    "u": "N m" if ju == "rad" else "N"}
     for name, rows in collected.items():
         arr = np.vstack(rows) if rows else np.zeros((0, 1))
-        if arr.shape[1] == 1:
+        if arr.shape[1] == 1 and name not in columns:
             sig[name] = arr[:, 0]
             units[name] = block_units.get(name, "")
         else:

@@ -1,0 +1,449 @@
+"""Symbolic derivation of the Chapter 5 adaptive controllers and generation of their code.
+
+Run from the repository root::
+
+    .venv/bin/python derivations/chapter5_adaptive.py            # derive, check, write the module
+    .venv/bin/python derivations/chapter5_adaptive.py --check    # derive, check, compare with the module
+
+It writes ``src/uwsnake/control/_adaptive_generated.py`` (plain ``math``/``numpy`` code; sympy is
+only needed here). Every step below starts from the control-oriented model (2.33) with the current
+(2.20) and asserts the identities the backstepping design relies on; where the thesis prints a
+formula, the printed form (with the errata of DESIGN.md §6) is compared with the derived one, and a
+mismatch that is a misprint is recorded in ``FINDINGS`` (printed at the end).
+
+How the gait enters with a general number of links
+--------------------------------------------------
+The virtual holonomic constraints (5.1) are
+
+    φ_ref(λ, φ0) = Φ(λ) + g2(φ0) ē,     Φ_i(λ) = α g1(i) sin(λ + (i−1)δ),
+
+so ``Φ(λ) = a cos λ + b sin λ`` with the constant vectors ``a_i = α g1(i) sin((i−1)δ)``,
+``b_i = α g1(i) cos((i−1)δ)``. Every vector the velocity and orientation controllers need
+(φ_ref, v_φ on Γ3 and their λ-, φ0-derivatives) lies in span{a, b, ē}, and the model only needs
+``ēᵀx`` and ``xᵀ (A D̄) y`` of such vectors. The derivation therefore runs with the 11 numbers
+``s_a = ēᵀa, s_b = ēᵀb, q_xy = xᵀ A D̄ y (x, y ∈ {a, b, e})`` as symbols, which makes it exact for
+every N, g1 and δ; the generated code takes them as parameters (computed once per block).
+The saturation g2 is an undefined function while deriving (any smooth, strictly increasing g2
+works); the code receives g2, g2', g2'' as numbers, and ``g2_tanh`` gives them for
+``g2 = φ0,max tanh(φ0/φ0,max)`` of Section 5.4.1.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime as _dt
+import pathlib
+import sys
+import textwrap
+
+import sympy as sp
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+TARGET = ROOT / "src" / "uwsnake" / "control" / "_adaptive_generated.py"
+COMMAND = ".venv/bin/python derivations/chapter5_adaptive.py"
+
+FINDINGS: list[str] = []
+
+
+def zero(expr) -> bool:
+    """``expr`` simplifies to 0."""
+    e = sp.expand(expr)
+    if e == 0:
+        return True
+    return sp.simplify(e) == 0
+
+
+def check(expr, what: str) -> None:
+    if not zero(expr):
+        raise AssertionError(f"derivation check failed: {what}: residual {sp.simplify(expr)}")
+    print(f"  ok  {what}")
+
+
+def compare_with_thesis(derived, printed, what: str, misprint: str | None = None) -> bool:
+    """Compare a derived expression with the thesis's printed one; record a misprint if they differ."""
+    same = zero(derived - printed)
+    if same:
+        print(f"  ok  {what}: the printed form agrees with the derivation")
+    else:
+        note = f"{what}: the printed form differs from the derivation" + (f" ({misprint})" if misprint else "")
+        print(f"  !!  {note}")
+        FINDINGS.append(note)
+    return same
+
+
+# --------------------------------------------------------------------------------------------
+# symbols
+
+# model (2.33) and (2.32)
+c_t, c_n, c_p, m, N, lambda_1, lambda_2 = sp.symbols("c_t c_n c_p m N lambda_1 lambda_2", positive=True)
+# gait invariants
+s_a, s_b = sp.symbols("s_a s_b", real=True)
+Q = {(x, y): sp.Symbol(f"q_{x}{y}", real=True) for x in "abe" for y in "abe"}
+# gains: Table 5.1 (velocity and orientation)
+k_l1, k_l2, gamma_l = sp.symbols("k_l1 k_l2 gamma_l", positive=True)
+k_p0, k_p1, k_p2, k_p3 = sp.symbols("k_p0 k_p1 k_p2 k_p3", positive=True)
+# states and signals
+lam, lam_d, phi0, phi0_d = sp.symbols("lam lam_dot phi0 phi0_dot", real=True)
+theta, v_theta, v_t, v_n = sp.symbols("theta v_theta v_t v_n", real=True)
+est_x, est_y = sp.symbols("est_x est_y", real=True)              # θ̂_λ, velocity controller's estimate
+vc_x, vc_y = sp.symbols("vc_x vc_y", real=True)                  # the true (unknown) current
+u_lam, u_phi = sp.symbols("u_lambda u_phi", real=True)           # λ̈ = u_λ, φ̈0 = u_φ (erratum: not φ̇0)
+est_dx, est_dy = sp.symbols("est_dot_x est_dot_y", real=True)    # θ̂̇_λ before the update law is chosen
+v_ref, theta_err = sp.symbols("v_ref theta_err", real=True)
+G0, G1, G2 = sp.symbols("G0 G1 G2", real=True)                   # g2, g2', g2'' at φ0
+
+g2 = sp.Function("g2")
+c, s = sp.cos(theta), sp.sin(theta)
+R_T = sp.Matrix([[c, s], [-s, c]])                              # R_θᵀ
+est = sp.Matrix([est_x, est_y])
+vc = sp.Matrix([vc_x, vc_y])
+
+
+class GaitVector:
+    """A vector in span{a, b, ē} (coefficients are sympy expressions)."""
+
+    def __init__(self, a=0, b=0, e=0):
+        self.c = {"a": sp.sympify(a), "b": sp.sympify(b), "e": sp.sympify(e)}
+
+    def __add__(self, o):
+        return GaitVector(*(self.c[k] + o.c[k] for k in "abe"))
+
+    def scale(self, f):
+        return GaitVector(*(f * self.c[k] for k in "abe"))
+
+    def sum(self):
+        """ēᵀx."""
+        return self.c["a"] * s_a + self.c["b"] * s_b + self.c["e"] * (N - 1)
+
+    def form(self, o):
+        """xᵀ (A D̄) y."""
+        return sum(self.c[x] * o.c[y] * Q[(x, y)] for x in "abe" for y in "abe")
+
+
+e_vec = GaitVector(e=1)
+Phi = GaitVector(a=sp.cos(lam), b=sp.sin(lam))                   # Φ(λ)
+dPhi = GaitVector(a=-sp.sin(lam), b=sp.cos(lam))                 # Φ'(λ)
+phi_ref = Phi + e_vec.scale(g2(phi0))                            # (5.1)
+v_phi_G3 = dPhi.scale(lam_d) + e_vec.scale(sp.diff(g2(phi0), phi0) * phi0_d)   # v_φ on Γ3 (5.3)
+
+
+def ddt(expr, rates):
+    """Total time derivative of ``expr`` along ``rates`` (symbol -> its time derivative)."""
+    return sum(sp.diff(expr, x) * r for x, r in rates.items())
+
+
+def to_numbers(expr):
+    """g2 and its derivatives -> the symbols G0, G1, G2 (the code receives them as numbers)."""
+    expr = expr.subs(sp.Derivative(g2(phi0), (phi0, 2)), G2)
+    expr = expr.subs(sp.Derivative(g2(phi0), phi0), G1)
+    return expr.subs(g2(phi0), G0)
+
+
+# --------------------------------------------------------------------------------------------
+# the model on Γ3
+
+def reduced_model():
+    """(2.33f–h) on the constraint manifold Γ3 (5.3): φ = φ_ref(λ, φ0), v_φ = φ̇_ref."""
+    print("model (2.33) on Γ3")
+    vt_rel = v_t - (c * vc_x + s * vc_y)                         # (2.20)
+    vn_rel = v_n - (-s * vc_x + c * vc_y)
+    sum_phi = phi_ref.sum()
+    dv_t = (-c_t / m * vt_rel + 2 * c_p / (N * m) * sum_phi * vn_rel
+            - c_p / (N * m) * phi_ref.form(v_phi_G3))            # (2.33g)
+    dv_n = -c_n / m * vn_rel + 2 * c_p / (N * m) * sum_phi * vt_rel   # (2.33h)
+    dv_theta = -lambda_1 * v_theta + lambda_2 / (N - 1) * vt_rel * sum_phi   # (2.33f)
+    return dv_t, dv_n, dv_theta
+
+
+# --------------------------------------------------------------------------------------------
+# Section 5.2.2: adaptive backstepping velocity controller
+
+def velocity_controller(dv_t, dv_n, dv_theta):
+    print("velocity controller (5.6)–(5.18)")
+    X_n = 2 * c_p / (N * m) * phi_ref.sum()                      # after (5.6)
+    # (5.7a): v̇_t is affine in λ̇ and in v_c
+    check(sp.diff(dv_t, lam_d, 2), "v̇_t on Γ3 is affine in λ̇")
+    X_lambda = -sp.diff(dv_t, lam_d)
+    beta1 = -sp.Matrix([sp.diff(dv_t, vc_x), sp.diff(dv_t, vc_y)])
+    check(sp.diff(dv_t, vc_x, 2) + sp.diff(dv_t, vc_y, 2), "v̇_t is affine in v_c")
+    # compare X_λ = X_φ Φ'(λ) and β_λ,1ᵀ = [−c_t/m, X_n] R_θᵀ (after (5.7))
+    X_phi_dPhi = c_p / (N * m) * phi_ref.form(dPhi)
+    compare_with_thesis(X_lambda, X_phi_dPhi, "X_λ = X_φ [α g1(i) cos(λ + (i−1)δ)] after (5.7)")
+    compare_with_thesis(beta1.T, sp.Matrix([[-c_t / m, X_n]]) * R_T, "β_λ,1ᵀ = [−c_t/m, X_n] R_θᵀ after (5.7)")
+    printed_57a = (-c_t / m * v_t + X_n * v_n - c_p / (N * m) * phi_ref.form(e_vec) * sp.diff(g2(phi0), phi0)
+                   * phi0_d - (beta1.T * vc)[0] - X_lambda * lam_d)
+    compare_with_thesis(dv_t, printed_57a, "(5.7a)")
+
+    # step 1: z1 = v_t − v_ref, virtual control ζ for λ̇ with the estimate θ̂_λ in place of v_c
+    z1 = v_t - v_ref
+    dv_t_est = dv_t.subs({vc_x: est_x, vc_y: est_y})
+    zeta_star = sp.expand(dv_t_est.subs(lam_d, 0) + (c_t / m + k_l1) * z1)
+    zeta = zeta_star / X_lambda                                   # (5.8a)
+    printed_58b = (-c_t / m * v_ref + X_n * v_n - c_p / (N * m) * phi_ref.form(e_vec)
+                   * sp.diff(g2(phi0), phi0) * phi0_d - (beta1.T * est)[0] + k_l1 * z1)
+    compare_with_thesis(zeta_star, printed_58b, "ζ* (5.8b)")
+    z2 = lam_d - zeta
+    check(dv_t - (-(c_t / m + k_l1) * z1 - X_lambda * z2 - (beta1.T * (vc - est))[0]), "ż1 (5.9)")
+
+    # step 2: ζ̇ along the reduced dynamics, with the unknown current where the model puts it
+    rates = {lam: lam_d, lam_d: u_lam, phi0: phi0_d, phi0_d: u_phi, theta: v_theta, v_theta: dv_theta,
+             v_t: dv_t, v_n: dv_n, est_x: est_dx, est_y: est_dy}
+    zeta_dot = ddt(zeta, rates)
+    check(sp.diff(zeta_dot, u_lam), "ζ̇ does not contain u_λ (so u_λ can cancel it)")
+    beta2 = sp.Matrix([sp.diff(zeta_dot, vc_x), sp.diff(zeta_dot, vc_y)])
+    check(sp.diff(zeta_dot, vc_x, 2) + sp.diff(zeta_dot, vc_y, 2), "ζ̇ is affine in v_c")
+    printed_514 = (sp.Matrix([[k_l1 * c_t / m - X_n ** 2, -k_l1 * X_n + X_n * c_n / m]]) * R_T) / X_lambda
+    compare_with_thesis(beta2.T, printed_514, "β_λ,2 (5.14)")
+    # (5.13): u_λ = ζ̇ with v_c -> θ̂_λ, plus X_λ z1 (cancels the cross term of V̇1) − k_λ,2 z2
+    zeta_dot_est = zeta_dot.subs({vc_x: est_x, vc_y: est_y})
+    u_lambda = zeta_dot_est + X_lambda * z1 - k_l2 * z2
+    dz2 = u_lambda - zeta_dot                                    # ż2 = u_λ − ζ̇ with the true current
+    check(dz2 - (X_lambda * z1 - k_l2 * z2 - (beta2.T * (vc - est))[0]), "ż2 (5.15)")
+    # (5.16) -> update law (5.17) (erratum: it updates θ̂_λ, the estimate)
+    est_dot = -gamma_l * (beta1 * z1 + beta2 * z2)
+    dz1 = dv_t
+    err = vc - est
+    V2 = z1 ** 2 / 2 + z2 ** 2 / 2 + (err.T * err)[0] / (2 * gamma_l)
+    dV2 = ddt(V2, {**rates, vc_x: 0, vc_y: 0})                   # constant current (Assumption 2)
+    dV2 = dV2.subs({est_dx: est_dot[0], est_dy: est_dot[1]})
+    check(dV2 - (-(c_t / m + k_l1) * z1 ** 2 - k_l2 * z2 ** 2), "V̇2 = −(c_t/m + k_λ,1) z1² − k_λ,2 z2² (5.18)")
+
+    # compare (5.13) as printed (known signals written out; θ̂̇ left as a symbol)
+    dX_lambda = ddt(X_lambda, rates)
+    Xphi_e = c_p / (N * m) * phi_ref.form(e_vec)
+    gp = sp.diff(g2(phi0), phi0)
+    b1T = beta1.T
+    printed_513 = (-(k_l2 + k_l1) * z2 + (X_lambda + X_n ** 2 / X_lambda - k_l1 / X_lambda * (c_t / m + k_l1)) * z1
+                   + X_n ** 2 / X_lambda * v_ref - zeta_star * dX_lambda / X_lambda ** 2
+                   + (sp.diff(X_n, lam) * lam_d + sp.diff(X_n, phi0) * phi0_d - X_n * c_n / m) * v_n / X_lambda
+                   - (sp.diff(Xphi_e, lam) * lam_d * gp * phi0_d + sp.diff(Xphi_e, phi0) * gp * phi0_d ** 2
+                      + Xphi_e * sp.diff(gp, phi0) * phi0_d ** 2 + Xphi_e * gp * u_phi) / X_lambda
+                   - ((sp.diff(b1T, lam) * lam_d + sp.diff(b1T, phi0) * phi0_d + sp.diff(b1T, theta) * v_theta
+                       - k_l1 * b1T) * est)[0] / X_lambda
+                   - (b1T * sp.Matrix([est_dx, est_dy]))[0] / X_lambda + (beta2.T.subs({}) * est)[0])
+    compare_with_thesis(u_lambda, printed_513, "u_λ (5.13)")
+
+    u_lambda_law = u_lambda.subs({est_dx: est_dot[0], est_dy: est_dot[1]})
+    check(sp.diff(u_lambda_law, u_phi, 2), "u_λ is affine in u_φ (the φ̈0 term of (5.12))")
+    u_lambda_b = sp.diff(u_lambda_law, u_phi)
+    u_lambda_0 = u_lambda_law.subs(u_phi, 0)
+    return {
+        "X_n": X_n, "X_lambda": X_lambda, "beta1": beta1, "beta2": beta2, "z1": z1, "z2": z2, "zeta": zeta,
+        "zeta_dot": zeta_dot, "est_dot": est_dot, "u_lambda0": u_lambda_0, "u_lambda_b": u_lambda_b,
+        "dX_lambda": dX_lambda,
+    }
+
+
+# --------------------------------------------------------------------------------------------
+# Section 5.2.3: orientation controller
+
+def orientation_controller():
+    print("orientation controller (5.20)–(5.27)")
+    # (5.20) on Γ2 (v_t = v_ref) with Assumption 10: the current is the (constant) estimate θ̂_λ
+    psi1 = lambda_2 * (v_ref - (c * est_x + s * est_y))
+    sum_phi = phi_ref.sum()
+    th2 = -lambda_1 * v_theta + psi1 / (N - 1) * sum_phi         # θ̈ = v̇_θ (5.20b)
+    rates = {theta: v_theta, v_theta: th2, lam: lam_d, phi0: phi0_d}
+    th3 = ddt(th2, rates)
+    check(sp.diff(th3, u_phi) + sp.diff(th3, u_lam), "θ⁽³⁾ is free of the inputs u_φ, u_λ")
+    rates4 = {**rates, lam_d: u_lam, phi0_d: u_phi}
+    th4 = ddt(th3, rates4)                                       # (5.21)
+    check(sp.diff(th4, u_phi, 2) + sp.diff(th4, u_lam, 2), "θ⁽⁴⁾ is affine in u_φ and u_λ")
+    th4_uphi = sp.diff(th4, u_phi)
+    th4_ulam = sp.diff(th4, u_lam)
+    th4_0 = th4.subs({u_phi: 0, u_lam: 0})
+    check(th4 - (th4_0 + th4_uphi * u_phi + th4_ulam * u_lam), "split of θ⁽⁴⁾")
+    gp = sp.diff(g2(phi0), phi0)
+    compare_with_thesis(th4_uphi, psi1 * gp, "coefficient ψ1 ∂g2/∂φ0 of u_φ in (5.21)")
+    # (5.23) with the phase λ + (i−1)δ and ē (erratum): ψ3 = λ2/(N−1) (v_ref − …) ēᵀΦ'(λ)
+    compare_with_thesis(th4_ulam, psi1 / (N - 1) * dPhi.sum(), "ψ3 (5.23), phase λ + (i−1)δ")
+    # (5.22) as corrected in DESIGN.md §6 (ē, ēᵀφ_ref on the second line, phase +)
+    vc_hat_n = -s * est_x + c * est_y                             # [−sin θ, cos θ] v̂_c
+    vc_hat_t = c * est_x + s * est_y
+    psi2 = (-2 * lambda_2 / (N - 1) * vc_hat_n * v_theta * ddt(sum_phi, {lam: lam_d, phi0: phi0_d})
+            - lambda_2 / (N - 1) * (vc_hat_n * th2 - vc_hat_t * v_theta ** 2) * sum_phi
+            - psi1 / (N - 1) * Phi.sum() * lam_d ** 2
+            + psi1 * sp.diff(gp, phi0) * phi0_d ** 2)
+    compare_with_thesis(th4_0 + lambda_1 * th3, psi2, "ψ2 (5.22) with the errata of DESIGN.md §6")
+    # (5.24): place the poles of s⁴ + k3 s³ + k2 s² + k1 s + k0 (the last row of H in (5.27))
+    nu = -k_p3 * th3 - k_p2 * th2 - k_p1 * v_theta - k_p0 * theta_err
+    u_phi_thesis = (nu - th4_0) / th4_uphi                       # ψ3 λ̈ left as a disturbance
+    # closed loop of (5.27): θ̃⁽⁴⁾ = ν + ψ3 λ̈ (erratum: the first three rows of H carry +1)
+    check((th4.subs(u_phi, u_phi_thesis) - nu - th4_ulam * u_lam), "θ̃⁽⁴⁾ = −k3θ̃⁽³⁾ − … − k0θ̃ + ψ3 λ̈ (5.27)")
+    # robustness option: also compensate ψ3 λ̈ with the velocity law u_λ = u_λ0 + b u_φ
+    ul0, ulb = sp.symbols("u_lambda0 u_lambda_b", real=True)
+    u_phi_comp = (nu - th4_0 - th4_ulam * ul0) / (th4_uphi + th4_ulam * ulb)
+    check(th4.subs({u_phi: u_phi_comp, u_lam: ul0 + ulb * u_phi_comp}) - nu,
+          "compensated: θ̃⁽⁴⁾ = −k3θ̃⁽³⁾ − … − k0θ̃ exactly")
+    return {"theta_dd": th2, "theta_ddd": th3, "theta4_0": th4_0, "theta4_uphi": th4_uphi, "psi3": th4_ulam,
+            "psi1": psi1, "nu": nu, "u_phi_thesis": u_phi_thesis, "u_phi_comp": u_phi_comp}
+
+
+# --------------------------------------------------------------------------------------------
+# Section 5.2.1: adaptive joint controller (matrix form, verified for small N)
+
+def joint_controller(n: int):
+    print(f"joint controller (5.2)–(5.5), N = {n}")
+    k = n - 1
+    k1, k2, gam = sp.symbols("k_1 k_2 gamma", positive=True)
+    A = sp.Matrix(k, n, lambda i, j: 1 if j in (i, i + 1) else 0)
+    D = sp.Matrix(k, n, lambda i, j: 1 if j == i else (-1 if j == i + 1 else 0))
+    ph = sp.Matrix(sp.symbols(f"phi1:{n}", real=True))
+    vph = sp.Matrix(sp.symbols(f"vphi1:{n}", real=True))
+    r0 = sp.Matrix(sp.symbols(f"r0_1:{n}", real=True))           # φ_ref, φ̇_ref, φ̈_ref
+    r1 = sp.Matrix(sp.symbols(f"r1_1:{n}", real=True))
+    r2 = sp.Matrix(sp.symbols(f"r2_1:{n}", real=True))
+    u = sp.Matrix(sp.symbols(f"u1:{n}", real=True))
+    jx, jy = sp.symbols("jest_x jest_y", real=True)
+    jest = sp.Matrix([jx, jy])
+    vt_rel = v_t - (c * vc_x + s * vc_y)
+    dvph = (-c_n * vph + c_p * vt_rel * (A * D.T * ph) + D * D.T * u) / m   # (2.33e), c_d -> c_n
+    X_t = c_p / m * (A * D.T * ph)                               # erratum: c_p/m, not c_n/m
+    betaT = X_t * sp.Matrix([[c, s]])                            # erratum: X_t [cos θ, sin θ], (N−1)×2
+    check(sum((dvph - (-c_n / m * vph + X_t * v_t - betaT * vc + D * D.T * u / m)).applyfunc(sp.expand)),
+          "v̇_φ = −(c_n/m) v_φ + X_t v_t − βᵀ v_c + (1/m) D Dᵀ u")
+    e1 = ph - r0
+    e2 = vph - r1
+    target = r2 - (k1 + k2) * e2 - (1 + k1 * k2) * e1            # desired v̇_φ with v_c -> θ̂
+    sol = sp.solve(list(dvph.subs({vc_x: jx, vc_y: jy}) - target), list(u), dict=True)[0]
+    u_sol = sp.Matrix([sol[x] for x in u])
+    u_printed = m * (D * D.T).inv() * (c_n / m * vph - X_t * v_t + betaT * jest + target)   # (5.2)
+    check(sum((u_sol - u_printed).applyfunc(sp.simplify)), "u of (5.2) (with X_t = (c_p/m) A Dᵀ φ)")
+    xi1, xi2 = e1, e2 + k1 * e1
+    # closed loop (5.4): ξ̇2 = −ξ1 − k2 ξ2 − βᵀ θ̃  (θ̃ = v_c − θ̂; the printed +βᵀθ̃ pairs with θ̃̇ = −γβξ2,
+    # i.e. it uses θ̃ = θ̂ − v_c; the update law of (5.2) is the same either way)
+    dvph_cl = dvph.subs({x: u_sol[i] for i, x in enumerate(u)})
+    dxi2 = dvph_cl - r2 + k1 * e2          # ξ̇2 = φ̃̈ + k1 φ̃̇ (r1' = r2)
+    check(sum((dxi2 - (-xi1 - k2 * xi2 - betaT * (vc - jest))).applyfunc(sp.expand)), "ξ̇2 of (5.4)")
+    est_dot = -gam * betaT.T * xi2                               # (5.2)
+    err = vc - jest
+    # V̇ of (5.5): ξ̇1 = ξ2 − k1 ξ1 (φ̃̇ = e2)
+    dV = (xi1.T * (xi2 - k1 * xi1))[0] + (xi2.T * dxi2)[0] - (err.T * est_dot)[0] / gam
+    check(dV - (-k1 * (xi1.T * xi1)[0] - k2 * (xi2.T * xi2)[0]), "V̇ = −k1 ξ1ᵀξ1 − k2 ξ2ᵀξ2 (5.5)")
+    printed_Xt = c_n / m * (A * D.T * ph)
+    if not zero(sum(printed_Xt - X_t)):
+        FINDINGS.append("(5.2): X_t = (c_n/m) A Dᵀ φ as printed does not cancel (2.33e); it is (c_p/m) A Dᵀ φ")
+
+
+# --------------------------------------------------------------------------------------------
+# code generation
+
+PARAMS = ("c_t", "c_n", "c_p", "m", "N", "lambda_1", "lambda_2", "s_a", "s_b",
+          "q_aa", "q_ab", "q_ae", "q_ba", "q_bb", "q_be", "q_ea", "q_eb", "q_ee",
+          "k_l1", "k_l2", "gamma_l", "k_p0", "k_p1", "k_p2", "k_p3")
+
+
+def _code(name: str, args: list[str], doc: str, outputs: list[tuple[str, sp.Expr]]) -> str:
+    """A plain-Python function returning ``outputs`` (common subexpressions shared)."""
+    exprs = [to_numbers(e) for _, e in outputs]
+    repl, reduced = sp.cse(exprs, symbols=sp.numbered_symbols("t"), optimizations="basic")
+    printer = sp.printing.pycode.PythonCodePrinter({"fully_qualified_modules": False, "standard": "python3"})
+    lines = [f"def {name}({', '.join(args)}, P):", textwrap.indent(f'"""{doc}"""', "    ")]
+    lines.append(f"    ({', '.join(PARAMS)}) = P")
+    for sym, e in repl:
+        lines.append(f"    {sym} = {printer.doprint(e)}")
+    for (oname, _), e in zip(outputs, reduced):
+        lines.append(f"    {oname} = {printer.doprint(e)}")
+    lines.append(f"    return ({', '.join(o for o, _ in outputs)},)")
+    return "\n".join(lines).replace("math.", "")
+
+
+def generate(red, vel, ori) -> str:
+    dv_t, dv_n, dv_theta = red
+    st = ["lam", "lam_dot", "phi0", "phi0_dot", "theta", "v_theta"]
+    g = ["G0", "G1", "G2"]
+    parts = []
+    parts.append(_code(
+        "reduced_dynamics", st + ["v_t", "v_n", "vc_x", "vc_y"] + g,
+        "(v̇_t, v̇_n, v̇_θ) of (2.33g, h, f) on Γ3 (5.3), with the true current (for checks).",
+        [("dv_t", dv_t), ("dv_n", dv_n), ("dv_theta", dv_theta)]))
+    parts.append(_code(
+        "velocity_law", st + ["v_t", "v_n", "est_x", "est_y", "v_ref"] + g,
+        "Adaptive velocity controller (5.8), (5.13), (5.14), (5.17).\n\n"
+        "Returns z1, z2, ζ, X_n, X_λ, β_λ,1 (2), β_λ,2 (2), θ̂̇_λ (2), u_λ0 and b with u_λ = u_λ0 + b u_φ.",
+        [("z1", vel["z1"]), ("z2", vel["z2"]), ("zeta", vel["zeta"]), ("X_n", vel["X_n"]),
+         ("X_lambda", vel["X_lambda"]), ("beta1_x", vel["beta1"][0]), ("beta1_y", vel["beta1"][1]),
+         ("beta2_x", vel["beta2"][0]), ("beta2_y", vel["beta2"][1]), ("est_dot_x", vel["est_dot"][0]),
+         ("est_dot_y", vel["est_dot"][1]), ("u_lambda0", vel["u_lambda0"]), ("u_lambda_b", vel["u_lambda_b"])]))
+    parts.append(_code(
+        "velocity_zeta_dot", st + ["v_t", "v_n", "est_x", "est_y", "v_ref", "vc_x", "vc_y", "u_phi", "est_dot_x",
+                                   "est_dot_y"] + g,
+        "ζ of (5.8) and its time derivative ζ̇ (5.11)–(5.12) along the reduced dynamics with the true\n"
+        "current, and X_λ with Ẋ_λ (for finite-difference checks).",
+        [("zeta", vel["zeta"]), ("zeta_dot", vel["zeta_dot"]), ("X_lambda", vel["X_lambda"]),
+         ("dX_lambda", vel["dX_lambda"])]))
+    parts.append(_code(
+        "orientation_law", st + ["est_x", "est_y", "v_ref", "theta_err", "u_lambda0", "u_lambda_b"] + g,
+        "Orientation controller (5.20)–(5.24) with the current estimate θ̂_λ (Assumption 10).\n\n"
+        "Returns θ̈, θ⁽³⁾ (from the model, with the estimate), θ⁽⁴⁾ at u = 0, the coefficients ψ1 g2' of u_φ\n"
+        "and ψ3 of λ̈ in (5.21), ν (pole placement), u_φ of (5.24) (ψ3 λ̈ uncompensated) and u_φ with\n"
+        "ψ3 λ̈ compensated through u_λ = u_λ0 + b u_φ.",
+        [("theta_dd", ori["theta_dd"]), ("theta_ddd", ori["theta_ddd"]), ("theta4_0", ori["theta4_0"]),
+         ("theta4_uphi", ori["theta4_uphi"]), ("psi3", ori["psi3"]), ("nu", ori["nu"]),
+         ("u_phi_thesis", ori["u_phi_thesis"]),
+         ("u_phi_compensated", ori["u_phi_comp"].subs({sp.Symbol("u_lambda0", real=True): sp.Symbol("u_lambda0"),
+                                                        sp.Symbol("u_lambda_b", real=True): sp.Symbol("u_lambda_b")}))]))
+    # g2 = φ0,max tanh(φ0/φ0,max) and its derivatives
+    p0m = sp.Symbol("phi0_max", positive=True)
+    gt = p0m * sp.tanh(phi0 / p0m)
+    gexpr = [sp.simplify(sp.diff(gt, phi0, i)) for i in range(3)]
+    header = f'''"""GENERATED FILE — do not edit. Produced by ``{COMMAND}``
+(sympy {sp.__version__}) from the control-oriented model (2.33); see derivations/README.md.
+
+Symbols: the parameter tuple ``P`` holds, in order, ``{", ".join(PARAMS)}``
+(model (2.33)/(2.32), the gait invariants s_a = ēᵀa, s_b = ēᵀb, q_xy = xᵀ A D̄ y of
+Φ(λ) = a cos λ + b sin λ, and the gains of Table 5.1). ``G0, G1, G2`` are g2(φ0), g2'(φ0), g2''(φ0).
+Angles in rad, lengths in m, velocities in m/s.
+"""
+
+from math import cos, sin, tanh, cosh
+
+__all__ = ["PARAMS", "g2_tanh", "reduced_dynamics", "velocity_law", "velocity_zeta_dot", "orientation_law"]
+
+#: Order of the parameter tuple ``P``.
+PARAMS = {PARAMS!r}
+
+
+def g2_tanh(phi0, phi0_max):
+    """g2 = φ0,max tanh(φ0/φ0,max) of Section 5.4.1 and its first two derivatives."""
+    x = phi0 / phi0_max
+    t = tanh(x)
+    d = 1.0 / cosh(x) ** 2 if abs(x) < 350.0 else 0.0
+    return (phi0_max * t, d, -2.0 * t * d / phi0_max)
+'''
+    # sanity: the hand-written g2_tanh equals the sympy derivatives
+    x = sp.Symbol("x")
+    check(gexpr[1] - 1 / sp.cosh(phi0 / p0m) ** 2, "g2' = 1/cosh²(φ0/φ0,max)")
+    check(sp.simplify(gexpr[2] - (-2 * sp.tanh(phi0 / p0m) / sp.cosh(phi0 / p0m) ** 2 / p0m)), "g2''")
+    del x
+    return header + "\n\n" + "\n\n\n".join(parts) + "\n"
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--check", action="store_true", help="do not write; fail if the generated module is stale")
+    ap.add_argument("--output", type=pathlib.Path, default=TARGET)
+    args = ap.parse_args(argv)
+    red = reduced_model()
+    vel = velocity_controller(*red)
+    ori = orientation_controller()
+    for n in (3, 4):
+        joint_controller(n)
+    code = generate(red, vel, ori)
+    print("\nfindings (misprints in Chapter 5 found by the derivation):")
+    for f in FINDINGS or ["(none beyond DESIGN.md §6)"]:
+        print("  -", f)
+    if args.check:
+        old = args.output.read_text() if args.output.exists() else ""
+        if old != code:
+            print(f"\n{args.output} is stale: re-run {COMMAND}")
+            return 1
+        print(f"\n{args.output} is up to date")
+        return 0
+    args.output.write_text(code)
+    print(f"\nwrote {args.output}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -31,12 +31,14 @@ works); the code receives g2, g2', g2'' as numbers, and ``g2_tanh`` gives them f
 from __future__ import annotations
 
 import argparse
+import random
 import datetime as _dt
 import pathlib
 import sys
 import textwrap
 
 import sympy as sp
+from sympy.printing.pycode import PythonCodePrinter
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 TARGET = ROOT / "src" / "uwsnake" / "control" / "_adaptive_generated.py"
@@ -45,17 +47,36 @@ COMMAND = ".venv/bin/python derivations/chapter5_adaptive.py"
 FINDINGS: list[str] = []
 
 
-def zero(expr) -> bool:
-    """``expr`` simplifies to 0."""
-    e = sp.expand(expr)
-    if e == 0:
+def zero(expr, *, points: int = 3, digits: int = 60) -> bool:
+    """``expr`` (a scalar or a matrix) vanishes identically.
+
+    Tested by exact expansion when that is cheap, else by evaluating it with ``digits``
+    significant digits at ``points`` random points of all its symbols (g2 and its derivatives
+    are replaced by independent numbers first, which is stricter than needed). A nonzero
+    rational-trigonometric expression vanishes at a random point with probability zero, so a
+    residual below 10^-(digits-20) at every point is an identity for all practical purposes.
+    """
+    if isinstance(expr, sp.MatrixBase):
+        return all(zero(e, points=points, digits=digits) for e in expr)
+    expr = to_numbers(sp.sympify(expr))
+    if expr == 0:
         return True
-    return sp.simplify(e) == 0
+    if sp.count_ops(expr) < 400 and sp.expand(expr) == 0:
+        return True
+    syms = sorted(expr.free_symbols, key=lambda x: x.name)
+    rng = random.Random(12345)
+    for _ in range(points):
+        vals = {x: sp.Rational(rng.randint(50, 150), 100) * rng.choice((1, -1) if not x.is_positive else (1,))
+                for x in syms}
+        r = expr.evalf(digits, subs=vals)
+        if not r.is_number or abs(r) > sp.Float(10) ** (20 - digits):
+            return False
+    return True
 
 
 def check(expr, what: str) -> None:
     if not zero(expr):
-        raise AssertionError(f"derivation check failed: {what}: residual {sp.simplify(expr)}")
+        raise AssertionError(f"derivation check failed: {what}")
     print(f"  ok  {what}")
 
 
@@ -205,7 +226,7 @@ def velocity_controller(dv_t, dv_n, dv_theta):
     err = vc - est
     V2 = z1 ** 2 / 2 + z2 ** 2 / 2 + (err.T * err)[0] / (2 * gamma_l)
     dV2 = ddt(V2, {**rates, vc_x: 0, vc_y: 0})                   # constant current (Assumption 2)
-    dV2 = dV2.subs({est_dx: est_dot[0], est_dy: est_dot[1]})
+    dV2 = dV2.subs(u_lam, u_lambda).subs({est_dx: est_dot[0], est_dy: est_dot[1]})   # closed loop
     check(dV2 - (-(c_t / m + k_l1) * z1 ** 2 - k_l2 * z2 ** 2), "V̇2 = −(c_t/m + k_λ,1) z1² − k_λ,2 z2² (5.18)")
 
     # compare (5.13) as printed (known signals written out; θ̂̇ left as a symbol)
@@ -337,7 +358,7 @@ def _code(name: str, args: list[str], doc: str, outputs: list[tuple[str, sp.Expr
     """A plain-Python function returning ``outputs`` (common subexpressions shared)."""
     exprs = [to_numbers(e) for _, e in outputs]
     repl, reduced = sp.cse(exprs, symbols=sp.numbered_symbols("t"), optimizations="basic")
-    printer = sp.printing.pycode.PythonCodePrinter({"fully_qualified_modules": False, "standard": "python3"})
+    printer = PythonCodePrinter({"fully_qualified_modules": False, "standard": "python3"})
     lines = [f"def {name}({', '.join(args)}, P):", textwrap.indent(f'"""{doc}"""', "    ")]
     lines.append(f"    ({', '.join(PARAMS)}) = P")
     for sym, e in repl:

@@ -156,6 +156,23 @@ def _cmd_check_ilos(args) -> int:
     return 0
 
 
+def _cmd_compare_hardware(args) -> int:
+    name, data = load_scenario_data(args.scenario, args.set or [])
+    if "study" in data:
+        raise ScenarioError(f"scenario = {args.scenario!r}: compare-hardware needs a single-run scenario, not a study")
+    from .compare import compare_hardware
+    out = Path(args.out) if args.out else Path("runs") / f"{name}-hardware-comparison"
+    status, table = compare_hardware(data, name, out)
+    width = max((len(r["label"]) + len(r["unit"]) + 3 for r in table.values()), default=10)
+    print(f"{'metric':<{width}}  {'ideal':>10}  {'hardware':>10}  {'change':>10}")
+    for row in table.values():
+        s = row["scale"]
+        print(f"{row['label'] + ' [' + row['unit'] + ']':<{width}}  {s * row['ideal']:>10.4g}  "
+              f"{s * row['hardware']:>10.4g}  {s * row['change']:>+10.4g}")
+    print(f"{name}: outputs in {out}/")
+    return status
+
+
 def _build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="uwsnake", description="Simulate, guide and control underwater snake robots.")
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -189,6 +206,11 @@ def _build_parser() -> argparse.ArgumentParser:
     ci.add_argument("--set", action="append", metavar="KEY=VALUE")
     ci.add_argument("--json", action="store_true", help="print one JSON object")
     ci.set_defaults(func=_cmd_check_ilos)
+    ch = sub.add_parser("compare-hardware", help="run a scenario ideal and hardware-like and compare the metrics")
+    ch.add_argument("scenario")
+    ch.add_argument("--out", help="output directory (default runs/NAME-hardware-comparison)")
+    ch.add_argument("--set", action="append", metavar="KEY=VALUE")
+    ch.set_defaults(func=_cmd_compare_hardware)
     s = sub.add_parser("scenarios", help="list the built-in scenarios")
     s.set_defaults(func=_cmd_scenarios)
     sh = sub.add_parser("show", help="print a scenario resolved to SI units (JSON)")

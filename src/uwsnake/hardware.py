@@ -41,8 +41,14 @@ class ServoJoints(AbstractBlock):
     """Position servos: ``u_i = sat(k_s (φ_i,cmd − φ_i) − d_s φ̇_i, ±u_max)``.
 
     The joint command is ``phi_ref`` (from the gait, held by a sampled controller). Mamba's servos
-    have internal proportional controllers (Appendix B); the damping term models the servo's
-    own friction and back-EMF and is small by default.
+    have internal proportional controllers (Appendix B) whose gains the thesis does not give; the
+    defaults (15 N m/rad, 0.7 N m s/rad, 5 N m) are our choice. On the complex Mamba model they
+    track the α = 30°, 90°/s gait of Section 6.4 with about 6° rms lag (the robot keeps ~90 % of
+    its ideal speed) and lag more as the frequency rises, as Section 4.4.3 saw near 150°/s. Much
+    stiffer servos (40 N m/rad, 0.5 N m s/rad) make the 10 Hz PD heading loop of (6.8), whose
+    θ̇_N is a difference of 10 Hz samples, flip φ0 between its limits every sample — a sampled-data
+    oscillation at the Nyquist frequency that the slower servos filter out. The damping term
+    models the servo's own friction and back-EMF.
 
     Parameters
     ----------
@@ -59,8 +65,8 @@ class ServoJoints(AbstractBlock):
     output_names = ("u",)
     feedthrough = True
 
-    def __init__(self, model: AbstractRobotModel, *, gain: float = 2.0, damping: float = 0.05,
-                 torque_limit: float = 1.5) -> None:
+    def __init__(self, model: AbstractRobotModel, *, gain: float = 15.0, damping: float = 0.7,
+                 torque_limit: float = 5.0) -> None:
         for key, v, strict in (("hardware.servo_gain", gain, True), ("hardware.servo_damping", damping, False),
                                ("hardware.torque_limit", torque_limit, True)):
             if not (v > 0 if strict else v >= 0) or not math.isfinite(v):

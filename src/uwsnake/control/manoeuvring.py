@@ -49,7 +49,9 @@ class SpeedController(AbstractBlock):
 
     Inputs ``v_rel`` (head-frame relative velocity, first component v_t,rel), ``v_ref``,
     ``lambda_dot``. State ``speed_integral`` (only with ``k_i > 0``). Before ``start_time`` the
-    output is 0 (λ̇ holds its initial value).
+    output is 0 (λ̇ holds its initial value). ``speed_scale`` multiplies Δv: 100 reads it in cm/s,
+    the unit in which the experimental gains of Tables 4.3 and 4.4 work (k_λ = 0.6: λ̇ settles at
+    0.6 rad/s per cm/s of speed deficit; in m/s it would stay near zero and the robot would stop).
     """
 
     def breakpoints(self, t0: float, t1: float) -> list[float]:
@@ -60,7 +62,8 @@ class SpeedController(AbstractBlock):
     output_names = ("u_lambda",)
     feedthrough = True
 
-    def __init__(self, *, k_z: float = 1.0, k_lambda: float = 22.5, k_i: float = 0.0, start_time: float = 0.0) -> None:
+    def __init__(self, *, k_z: float = 1.0, k_lambda: float = 22.5, k_i: float = 0.0, start_time: float = 0.0,
+                 speed_scale: float = 1.0) -> None:
         for key, v in (("control.k_z", k_z), ("control.k_lambda", k_lambda)):
             if not (math.isfinite(v) and v > 0):
                 raise ValueError(f"{key} = {v!r}: must be a finite number > 0")
@@ -68,17 +71,20 @@ class SpeedController(AbstractBlock):
             raise ValueError(f"control.k_speed_integral = {k_i!r}: must be a finite number >= 0")
         self.k_z, self.k_lambda, self.k_i = float(k_z), float(k_lambda), float(k_i)
         self.start_time = float(start_time)
+        if not (math.isfinite(speed_scale) and speed_scale > 0):
+            raise ValueError(f"control.speed_scale = {speed_scale!r}: must be a finite number > 0")
+        self.speed_scale = float(speed_scale)
         self.state_names = ("speed_integral",) if self.k_i > 0 else ()
 
     def derivatives(self, t: float, x: np.ndarray, u: Mapping[str, Any]) -> np.ndarray:
         if not self.state_names:
             return np.zeros(0)
-        return np.array([u["v_rel"][0] - u["v_ref"] if t >= self.start_time else 0.0])
+        return np.array([self.speed_scale * (u["v_rel"][0] - u["v_ref"]) if t >= self.start_time else 0.0])
 
     def outputs(self, t: float, x: np.ndarray, u: Mapping[str, Any]) -> dict[str, Any]:
         if t < self.start_time:                   # Section 4.4.3: the controller starts after a delay
             return {"u_lambda": 0.0}
-        dv = u["v_rel"][0] - u["v_ref"]
+        dv = self.speed_scale * (u["v_rel"][0] - u["v_ref"])
         q = x[0] if self.state_names else 0.0
         return {"u_lambda": -self.k_z * (u["lambda_dot"] + self.k_lambda * dv + self.k_i * q)}
 

@@ -179,6 +179,7 @@ class VHCControlSpec:
     speed_ref: float | None = None
     phi0_limit: float = math.inf
     speed_start_time: float = 0.0
+    speed_scale: float = 1.0
 
     def config(self) -> dict[str, Any]:
         return {"kind": "vhc", **{k: (None if isinstance(v, float) and math.isinf(v) else v)
@@ -230,7 +231,8 @@ def read_vhc_control(tab: TableReader, *, with_guidance: bool = True) -> VHCCont
                           speed_control=tab.boolean("speed_control", True),
                           heading_ref=heading_ref, speed_ref=speed_ref,
                           phi0_limit=tab.angle("phi0_limit", math.inf, gt=0),
-                          speed_start_time=tab.number("speed_start_time", 0.0, ge=0))
+                          speed_start_time=tab.number("speed_start_time", 0.0, ge=0),
+                          speed_scale=tab.number("speed_scale", 1.0, gt=0))
     tab.finish()
     return spec
 
@@ -374,9 +376,9 @@ def read_hardware(tab: TableReader) -> HardwareSpec:
         position_noise=tab.number("position_noise", 0.0, ge=0),
         angle_noise=tab.angle("angle_noise", 0.0, ge=0),
         seed=tab.number("seed", 0, integer=True),
-        servo_gain=tab.number("servo_gain", 2.0, gt=0),
-        servo_damping=tab.number("servo_damping", 0.05, ge=0),
-        torque_limit=tab.number("torque_limit", 1.5, gt=0),
+        servo_gain=tab.number("servo_gain", 15.0, gt=0),
+        servo_damping=tab.number("servo_damping", 0.7, ge=0),
+        torque_limit=tab.number("torque_limit", 5.0, gt=0),
         substeps=tab.number("substeps", 4, integer=True, ge=1))
     tab.finish()
     return spec

@@ -151,8 +151,10 @@ class RunScenario:
         ini.finish()
 
         sol = top.table("solver")
-        # (4.3) on the complex model is stiff: default to LSODA there, to Dormand-Prince elsewhere
-        method = sol.choice("method", tuple(SOLVERS), "LSODA" if joint_kind == "pd" else "RK45")
+        # (4.3) and stiff position servos make the loop stiff: LSODA there, Dormand-Prince elsewhere
+        hw_raw = data.get("hardware", {})
+        hw_on = isinstance(hw_raw, Mapping) and bool(hw_raw) and hw_raw.get("enabled", True) is True
+        method = sol.choice("method", tuple(SOLVERS), "LSODA" if joint_kind == "pd" or hw_on else "RK45")
         backend = sol.choice("backend", BACKENDS, "auto")
         solver = SolverOptions(method=method, rtol=sol.number("rtol", 1e-5, gt=0, lt=1),
                                atol=sol.number("atol", 1e-5, gt=0, lt=1),
@@ -456,7 +458,8 @@ def _vhc_blocks(sc: RunScenario, model) -> list:
     blocks += [
         HeadingController(epsilon=cs.epsilon, k_n=cs.k_n, k_1=cs.k_1, k_2=cs.k_2) if cs.heading_control
         else Disabled("heading_control", ("u_phi0",)),
-        SpeedController(k_z=cs.k_z, k_lambda=cs.k_lambda, k_i=cs.k_speed_integral, start_time=cs.speed_start_time)
+        SpeedController(k_z=cs.k_z, k_lambda=cs.k_lambda, k_i=cs.k_speed_integral, start_time=cs.speed_start_time,
+                        speed_scale=cs.speed_scale)
         if cs.speed_control else Disabled("speed_control", ("u_lambda",)),
         VHCCompensators(lambda_dot0=cs.lambda_dot0),
         VHCGait(g.amplitude, g.profile, g.phase_shift, phi0_limit=cs.phi0_limit),

@@ -171,6 +171,8 @@ class ClosedLoop(AbstractBlock):
     def derivatives(self, t: float, x: np.ndarray, u: Mapping[str, Any] | None = None) -> np.ndarray:
         sig = self.signals(t, x, u)
         sl = self._slices
+        if not self._stateful:
+            return np.zeros(0)
         if len(self._stateful) == 1:
             b = self._stateful[0]
             return b.derivatives(t, x[sl[b.name]], sig)

@@ -144,8 +144,6 @@ def simulate(loop: ClosedLoop, t_final: float, *, t_start: float = 0.0, output_s
     x = np.array(loop.initial_state() if x0 is None else x0, dtype=float)
     names = loop.state_names
     samples = set(loop.sample_times(t_start, t_final)) if getattr(loop, "sampled", False) else set()
-    if t_start in samples:
-        x = loop.update(t_start, x, t0=t_start)
     n_out = int(math.floor((t_final - t_start) / output_step + 1e-9)) + 1
     t_grid = t_start + output_step * np.arange(n_out)
     X = np.empty((n_out, x.size))
@@ -167,8 +165,10 @@ def simulate(loop: ClosedLoop, t_final: float, *, t_start: float = 0.0, output_s
         if not np.all(np.isfinite(x)):
             raise _Stop(f"initial state {_bad(names, x)} is not finite")
         for a, b in zip(bps[:-1], bps[1:]):
-            if a in samples and a != t_start:        # zero-order hold: discrete updates at sample instants
+            if a in samples:                         # zero-order hold: discrete updates at sample instants
                 x = loop.update(a, x, t0=t_start)
+                if a == t_start:
+                    X[0] = x
             # Inside a segment the blocks see times < b: a switch at b belongs to the next segment.
             b_minus = float(np.nextafter(b, -np.inf))
 

@@ -286,11 +286,31 @@ def orientation_controller():
             - psi1 / (N - 1) * Phi.sum() * lam_d ** 2
             + psi1 * sp.diff(gp, phi0) * phi0_d ** 2)
     compare_with_thesis(th4_0 + lambda_1 * th3, psi2, "ψ2 (5.22) with the errata of DESIGN.md §6")
+    # … and as printed: phase λ − (i−1)δ, and ēᵀφ̇_ref on the second line
+    Phi_minus = GaitVector(a=-sp.cos(lam), b=sp.sin(lam))        # [α g1(i) sin(λ − (i−1)δ)]
+    dPhi_minus = GaitVector(a=sp.sin(lam), b=sp.cos(lam))        # [α g1(i) cos(λ − (i−1)δ)]
+    psi2_printed = (psi2 + lambda_2 / (N - 1) * (vc_hat_n * th2 - vc_hat_t * v_theta ** 2)
+                    * (sum_phi - ddt(sum_phi, {lam: lam_d, phi0: phi0_d}))
+                    + psi1 / (N - 1) * (Phi.sum() - Phi_minus.sum()) * lam_d ** 2)
+    compare_with_thesis(th4_0 + lambda_1 * th3, psi2_printed, "ψ2 (5.22) as printed",
+                        "its second line multiplies by ēᵀφ̇_ref instead of ēᵀφ_ref, and its third line has the phase "
+                        "λ − (i−1)δ instead of λ + (i−1)δ of (5.1)")
+    compare_with_thesis(th4_ulam, psi1 / (N - 1) * dPhi_minus.sum(), "ψ3 (5.23) as printed",
+                        "phase λ − (i−1)δ instead of λ + (i−1)δ of (5.1)")
     # (5.24): place the poles of s⁴ + k3 s³ + k2 s² + k1 s + k0 (the last row of H in (5.27))
     nu = -k_p3 * th3 - k_p2 * th2 - k_p1 * v_theta - k_p0 * theta_err
     u_phi_thesis = (nu - th4_0) / th4_uphi                       # ψ3 λ̈ left as a disturbance
     # closed loop of (5.27): θ̃⁽⁴⁾ = ν + ψ3 λ̈ (erratum: the first three rows of H carry +1)
     check((th4.subs(u_phi, u_phi_thesis) - nu - th4_ulam * u_lam), "θ̃⁽⁴⁾ = −k3θ̃⁽³⁾ − … − k0θ̃ + ψ3 λ̈ (5.27)")
+    # (5.27) in state form: Θ = [θ̃, θ̃̇, θ̃̈, θ̃⁽³⁾], Θ̇ = H Θ + b λ̈
+    Th = sp.Matrix([theta_err, v_theta, th2, th3])
+    dTh = sp.Matrix([v_theta, th2, th3, nu + th4_ulam * u_lam])
+    H_derived = sp.Matrix([[0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1], [-k_p0, -k_p1, -k_p2, -k_p3]])
+    H_printed = sp.Matrix([[0, -1, 0, 0], [0, 0, -1, 0], [0, 0, 0, -1], [-k_p0, -k_p1, -k_p2, -k_p3]])
+    b_vec = sp.Matrix([0, 0, 0, th4_ulam])
+    check(dTh - (H_derived * Th + b_vec * u_lam), "(5.27) with H = [[0,1,0,0],[0,0,1,0],[0,0,0,1],[−k0,−k1,−k2,−k3]]")
+    compare_with_thesis(dTh, H_printed * Th + b_vec * u_lam, "H of (5.27) as printed",
+                        "its first three rows carry −1; the chain of integrators needs +1")
     # robustness option: also compensate ψ3 λ̈ with the velocity law u_λ = u_λ0 + b u_φ
     ul0, ulb = sp.symbols("u_lambda0 u_lambda_b", real=True)
     u_phi_comp = (nu - th4_0 - th4_ulam * ul0) / (th4_uphi + th4_ulam * ulb)
@@ -336,18 +356,52 @@ def joint_controller(n: int):
     dvph_cl = dvph.subs({x: u_sol[i] for i, x in enumerate(u)})
     dxi2 = dvph_cl - r2 + k1 * e2          # ξ̇2 = φ̃̈ + k1 φ̃̇ (r1' = r2)
     check(sum((dxi2 - (-xi1 - k2 * xi2 - betaT * (vc - jest))).applyfunc(sp.expand)), "ξ̇2 of (5.4)")
+    if n == 3:
+        compare_with_thesis(dxi2, -xi1 - k2 * xi2 + betaT * (vc - jest), "ξ̇2 of (5.4) as printed",
+                            "with θ̃ = v_c − θ̂ as defined in the proof the term is −βᵀθ̃ and θ̃̇ = +γβξ2; the "
+                            "printed signs belong to θ̃ = θ̂ − v_c; the update law of (5.2) is right either way")
     est_dot = -gam * betaT.T * xi2                               # (5.2)
     err = vc - jest
     # V̇ of (5.5): ξ̇1 = ξ2 − k1 ξ1 (φ̃̇ = e2)
     dV = (xi1.T * (xi2 - k1 * xi1))[0] + (xi2.T * dxi2)[0] - (err.T * est_dot)[0] / gam
     check(dV - (-k1 * (xi1.T * xi1)[0] - k2 * (xi2.T * xi2)[0]), "V̇ = −k1 ξ1ᵀξ1 − k2 ξ2ᵀξ2 (5.5)")
-    printed_Xt = c_n / m * (A * D.T * ph)
-    if not zero(sum(printed_Xt - X_t)):
-        FINDINGS.append("(5.2): X_t = (c_n/m) A Dᵀ φ as printed does not cancel (2.33e); it is (c_p/m) A Dᵀ φ")
+    if n == 3:
+        u_as_printed = m * (D * D.T).inv() * (c_n / m * vph - c_n / m * (A * D.T * ph) * v_t
+                                              + (c_n / m * (A * D.T * ph)) * sp.Matrix([[c, s]]) * jest + target)
+        compare_with_thesis(u_sol, u_as_printed, "u of (5.2) as printed, X_t = (c_n/m) A Dᵀ φ",
+                            "X_t must be (c_p/m) A Dᵀ φ to cancel the propulsion term of (2.33e); βᵀ = X_t [cos θ, sin θ] "
+                            "((N−1)×2), not X_t R_θᵀ")
 
 
 # --------------------------------------------------------------------------------------------
 # code generation
+
+#: The joint law in N-generic matrix form; ``joint_controller`` above proves, for N = 3 and 4, that
+#: this formula is the solution of the matching condition and gives the closed loop (5.4), (5.5).
+JOINT_TEMPLATE = '''def joint_law(phi, v_phi, theta, v_t, phi_ref, dphi_ref, ddphi_ref, est_x, est_y, k_1, k_2, gamma, c_n, c_p, m,
+              ADT, DDT_inv):
+    """Adaptive joint controller (5.2) (errata: X_t = (c_p/m) A Dᵀ φ, βᵀ = X_t [cos θ, sin θ]).
+
+    u = m (D Dᵀ)⁻¹ [(c_n/m) v_φ − X_t v_t + βᵀ θ̂ + φ̈_ref − (k1 + k2) φ̃̇ − (1 + k1 k2) φ̃],
+    θ̂̇ = −γ β ξ2 with ξ1 = φ̃, ξ2 = φ̃̇ + k1 φ̃. Returns (u, est_dot_x, est_dot_y, xi1, xi2).
+    """
+    e1 = phi - phi_ref
+    e2 = v_phi - dphi_ref
+    X_t = (c_p / m) * (ADT @ phi)
+    c, s = cos(theta), sin(theta)
+    xi2 = e2 + k_1 * e1
+    beta_est = X_t * (c * est_x + s * est_y)
+    rhs = (c_n / m) * v_phi - X_t * v_t + beta_est + ddphi_ref - (k_1 + k_2) * e2 - (1.0 + k_1 * k_2) * e1
+    u = m * (DDT_inv @ rhs)
+    w = float(X_t @ xi2)
+    return (u, -gamma * c * w, -gamma * s * w, e1, xi2)
+
+
+def lyapunov_joint(xi1, xi2, err_x, err_y, k_1, k_2, gamma):
+    """V of (5.5), ξ1ᵀξ1/2 + ξ2ᵀξ2/2 + |θ̃|²/(2γ), and V̇ = −k1 ξ1ᵀξ1 − k2 ξ2ᵀξ2 along the closed loop."""
+    a = float(xi1 @ xi1)
+    b = float(xi2 @ xi2)
+    return (0.5 * a + 0.5 * b + (err_x * err_x + err_y * err_y) / (2.0 * gamma), -k_1 * a - k_2 * b)'''
 
 PARAMS = ("c_t", "c_n", "c_p", "m", "N", "lambda_1", "lambda_2", "s_a", "s_b",
           "q_aa", "q_ab", "q_ae", "q_ba", "q_bb", "q_be", "q_ea", "q_eb", "q_ee",
@@ -404,6 +458,15 @@ def generate(red, vel, ori) -> str:
          ("u_phi_thesis", ori["u_phi_thesis"]),
          ("u_phi_compensated", ori["u_phi_comp"].subs({sp.Symbol("u_lambda0", real=True): sp.Symbol("u_lambda0"),
                                                         sp.Symbol("u_lambda_b", real=True): sp.Symbol("u_lambda_b")}))]))
+    # Lyapunov functions of (5.5) and (5.18) and their derivatives along the closed loop
+    z1, z2, ex, ey = sp.symbols("z1 z2 err_x err_y", real=True)
+    parts.append(_code(
+        "lyapunov_velocity", ["z1", "z2", "err_x", "err_y"],
+        "V2 = z1²/2 + z2²/2 + |θ̃_λ|²/(2γ_λ) of Section 5.2.2 and its derivative (5.18) along the closed loop\n"
+        "(θ̃_λ = v_c − θ̂_λ).",
+        [("V2", z1 ** 2 / 2 + z2 ** 2 / 2 + (ex ** 2 + ey ** 2) / (2 * gamma_l)),
+         ("dV2", -(c_t / m + k_l1) * z1 ** 2 - k_l2 * z2 ** 2)]))
+    parts.append(JOINT_TEMPLATE)
     # g2 = φ0,max tanh(φ0/φ0,max) and its derivatives
     p0m = sp.Symbol("phi0_max", positive=True)
     gt = p0m * sp.tanh(phi0 / p0m)
@@ -419,7 +482,10 @@ Angles in rad, lengths in m, velocities in m/s.
 
 from math import cos, sin, tanh, cosh
 
-__all__ = ["PARAMS", "g2_tanh", "reduced_dynamics", "velocity_law", "velocity_zeta_dot", "orientation_law"]
+import numpy as np
+
+__all__ = ["PARAMS", "g2_tanh", "reduced_dynamics", "velocity_law", "velocity_zeta_dot", "orientation_law",
+           "lyapunov_velocity", "joint_law", "lyapunov_joint"]
 
 #: Order of the parameter tuple ``P``.
 PARAMS = {PARAMS!r}

@@ -50,12 +50,12 @@ def run_metrics(result: Result, *, average_from: float, n_joints: int) -> dict[s
 
 
 def path_following_metrics(result: Result, *, path_angle: float, current, settle_fraction: float = 0.25,
-                           ) -> dict[str, float]:
+                           speed_signal: str = "v_t_rel") -> dict[str, float]:
     """Cross-track statistics and crab angles over the last ``settle_fraction`` of the run.
 
     ``crab_angle_achieved`` is the time mean of θ − γ (γ the path angle); ``crab_angle_predicted``
-    is (3.15) with the mean measured forward speed through the water over the same window and
-    the current component across the path.
+    is (3.15) with the mean forward speed through the water (``speed_signal``) over the same
+    window and the current component across the path.
     """
     import math
 
@@ -68,7 +68,7 @@ def path_following_metrics(result: Result, *, path_angle: float, current, settle
     e = result["cross_track_error"][mask]
     c, s = math.cos(path_angle), math.sin(path_angle)
     v_cross = -s * current[0] + c * current[1]
-    v_rel = time_average(t, result["speed_forward_rel"], t0)
+    v_rel = time_average(t, result[speed_signal], t0)
     out = {"settle_window_start": float(t0),
            "cross_track_error_mean": time_average(t, result["cross_track_error"], t0),
            "cross_track_error_rms": float(np.sqrt(time_average(t, result["cross_track_error"] ** 2, t0))),

@@ -38,6 +38,16 @@ def simulate_scenario(sc: RunScenario, *, progress: Callable[[float], None] | No
     wall = time.perf_counter() - t0
     log_signals(loop, result, block_outputs=block_outputs)
     result.config = sc.config()
+    try:
+        metrics = _metrics(sc, result)
+    except (KeyError, ValueError, ArithmeticError) as exc:      # never lose the run over a metric
+        metrics = {"metrics_error": f"{type(exc).__name__}: {exc}"}
+    metrics["wall_time_s"] = wall
+    return RunOutcome(result=result, metrics=metrics)
+
+
+def _metrics(sc: RunScenario, result: Result) -> dict[str, Any]:
+    """Run metrics plus those of the scenario's guidance layer."""
     metrics = run_metrics(result, average_from=sc.average_from, n_joints=sc.robot.n_links - 1)
     if sc.path_following:
         import numpy as np
@@ -50,9 +60,11 @@ def simulate_scenario(sc: RunScenario, *, progress: Callable[[float], None] | No
     elif sc.set_based:
         metrics.update(set_based_metrics(result))
     elif sc.guidance is not None:
-        metrics.update(path_following_metrics(result, path_angle=sc.guidance.direction, current=sc.current))
-    metrics["wall_time_s"] = wall
-    return RunOutcome(result=result, metrics=metrics)
+        # the forward speed through the water, as the model defines it (the crab angle (3.15) needs it)
+        speed = "v_t_rel" if sc.model == "control_oriented" else "speed_rel"
+        metrics.update(path_following_metrics(result, path_angle=sc.guidance.direction, current=sc.current,
+                                              speed_signal=speed))
+    return metrics
 
 
 def execute_run(sc: RunScenario, out_dir: Path, *, progress: Callable[[float], None] | None = None,

@@ -26,7 +26,7 @@ from .guidance import (HardwareSpec, HeadingPDSpec, ILOSSpec, read_hardware, Obs
                        read_orientation_control, read_path_following, read_set_based, read_vhc_control)
 from .reader import ScenarioError, TableReader
 
-__all__ = ["RunScenario", "GaitSpec", "build_loop"]
+__all__ = ["RunScenario", "GaitSpec", "build_loop", "build_controller"]
 
 _TOP_KEYS_OF_STUDIES = ("study",)
 
@@ -322,9 +322,25 @@ def _read_offset_value(tab: TableReader, key: str, model: str, amplitude: float,
 
 
 def build_loop(sc: RunScenario) -> ClosedLoop:
-    """The closed loop of a scenario (DESIGN.md §2), in its ideal or hardware-like form."""
-    loop = _ideal_loop(sc)
-    return _hardware_loop(sc, loop) if sc.hardware_like else loop
+    """The closed loop of a scenario (DESIGN.md §2), in its ideal or hardware-like form.
+
+    Blocks validate their parameters; their ``ValueError`` becomes a :class:`ScenarioError`.
+    """
+    try:
+        loop = _ideal_loop(sc)
+        return _hardware_loop(sc, loop) if sc.hardware_like else loop
+    except ScenarioError:
+        raise
+    except ValueError as exc:
+        raise ScenarioError(str(exc)) from None
+
+
+def build_controller(sc: RunScenario):
+    """The scenario's control stack as a :class:`~uwsnake.hardware.SampledController` (whatever
+    ``[hardware] enabled`` says), ready for :class:`~uwsnake.hardware.RealTimeController`."""
+    from ..hardware import SampledController
+    loop = _hardware_loop(sc, _ideal_loop(sc))
+    return next(b for b in loop.blocks if isinstance(b, SampledController))
 
 
 def _hardware_loop(sc: RunScenario, loop: ClosedLoop) -> ClosedLoop:
@@ -332,7 +348,7 @@ def _hardware_loop(sc: RunScenario, loop: ClosedLoop) -> ClosedLoop:
     from ..hardware import SampledController, SampledSensors, ServoJoints
     from ..models.base import AbstractRobotModel
     from ..sensors import IdealSensors
-    hw = sc.hardware
+    hw = sc.hardware if sc.hardware is not None else read_hardware(TableReader({}, "hardware"))
     model = next(b for b in loop.blocks if isinstance(b, AbstractRobotModel))
     ideal = next((b for b in loop.blocks if isinstance(b, IdealSensors)), None) or IdealSensors(model)
     probe = ideal.outputs(0.0, None, {"plant_state": model.initial_state()})
@@ -341,11 +357,8 @@ def _hardware_loop(sc: RunScenario, loop: ClosedLoop) -> ClosedLoop:
                              head_frame_speed=hw.head_frame_speed, current=sc.current, epsilon=ideal.epsilon,
                              position_noise=hw.position_noise, angle_noise=hw.angle_noise, seed=hw.seed)
     stack = [b for b in loop.blocks if b is not model and b is not ideal and b.name != "joint_control"]
-    try:
-        controller = SampledController(stack, period=hw.control_period, probe=probe, substeps=hw.substeps)
-        servo = ServoJoints(model, gain=hw.servo_gain, damping=hw.servo_damping, torque_limit=hw.torque_limit)
-    except ValueError as exc:
-        raise ScenarioError(str(exc)) from None
+    controller = SampledController(stack, period=hw.control_period, probe=probe, substeps=hw.substeps)
+    servo = ServoJoints(model, gain=hw.servo_gain, damping=hw.servo_damping, torque_limit=hw.torque_limit)
     return ClosedLoop([sensors, controller, servo, model], name=sc.name)
 
 

@@ -173,6 +173,15 @@ def _cmd_compare_hardware(args) -> int:
     return status
 
 
+def _report_command(sub, name: str, help_: str, func) -> None:
+    """A sub-command that reads a scenario (with --set) and prints a report (or one JSON object)."""
+    p = sub.add_parser(name, help=help_)
+    p.add_argument("scenario")
+    p.add_argument("--set", action="append", metavar="KEY=VALUE")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(func=func)
+
+
 def _build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="uwsnake", description="Simulate, guide and control underwater snake robots.")
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -185,11 +194,7 @@ def _build_parser() -> argparse.ArgumentParser:
                    help="parallel simulations for studies (default: up to 2)")
     r.add_argument("--no-plots", action="store_true", help="skip figures")
     r.set_defaults(func=_cmd_run)
-    a = sub.add_parser("analyze", help="averaging-theory prediction of a scenario's gait (Section 2.5)")
-    a.add_argument("scenario")
-    a.add_argument("--set", action="append", metavar="KEY=VALUE")
-    a.add_argument("--json", action="store_true", help="print one JSON object")
-    a.set_defaults(func=_cmd_analyze)
+    _report_command(sub, "analyze", "averaging-theory prediction of a scenario's gait (Section 2.5)", _cmd_analyze)
     gm = sub.add_parser("gait-map", help="speed map over two gait parameters (2.63), optionally simulated")
     gm.add_argument("scenario", help="scenario giving robot, current and the fixed gait parameters")
     gm.add_argument("--x", default="amplitude=0.02:0.09:8",
@@ -201,11 +206,8 @@ def _build_parser() -> argparse.ArgumentParser:
     gm.add_argument("--out", help="output directory (default runs/NAME-gait-map)")
     gm.add_argument("--set", action="append", metavar="KEY=VALUE")
     gm.set_defaults(func=_cmd_gait_map)
-    ci = sub.add_parser("check-ilos", help="check the gains against Theorem 3.1 (3.14) and predict the crab angle")
-    ci.add_argument("scenario")
-    ci.add_argument("--set", action="append", metavar="KEY=VALUE")
-    ci.add_argument("--json", action="store_true", help="print one JSON object")
-    ci.set_defaults(func=_cmd_check_ilos)
+    _report_command(sub, "check-ilos", "check the gains against Theorem 3.1 (3.14) and predict the crab angle",
+                    _cmd_check_ilos)
     ch = sub.add_parser("compare-hardware", help="run a scenario ideal and hardware-like and compare the metrics")
     ch.add_argument("scenario")
     ch.add_argument("--out", help="output directory (default runs/NAME-hardware-comparison)")

@@ -69,16 +69,22 @@ class OrientationControlSpec:
                                                       for k, v in self.__dict__.items()}}
 
 
-def read_guidance(tab: TableReader) -> ILOSSpec | None:
-    if not tab.data:
-        tab.finish()
-        return None
-    tab.choice("kind", ("integral_los",))
+def _read_straight_path(tab: TableReader) -> tuple[tuple[float, float], float]:
+    """``path = { kind = "line", point = [x, y], direction_deg = γ }`` of a straight-path guidance."""
     path = tab.table("path")
     path.choice("kind", ("line",), "line")
     point = tuple(path.vector("point", 2, [0.0, 0.0]))
     direction = path.angle("direction", 0.0)
     path.finish()
+    return point, direction
+
+
+def read_guidance(tab: TableReader) -> ILOSSpec | None:
+    if not tab.data:
+        tab.finish()
+        return None
+    tab.choice("kind", ("integral_los",))
+    point, direction = _read_straight_path(tab)
     lookahead = tab.number("lookahead", gt=0)
     integral_gain = tab.number("integral_gain", gt=0)
     v_min = tab.number("v_min", None, gt=0)
@@ -154,6 +160,13 @@ class ObserverSpec:
     z0: tuple[float, float] | None
     initial_estimate: tuple[float, float] | None
     enabled: bool
+
+    def initial_state(self, position) -> tuple[float, float]:
+        """The observer state z(0): given, or from the initial estimate, ``z0 = v̂_c(0) − k_o p(0)`` (4.11)."""
+        if self.z0 is not None:
+            return self.z0
+        est = self.initial_estimate if self.initial_estimate is not None else (0.0, 0.0)
+        return (est[0] - self.gain * position[0], est[1] - self.gain * position[1])
 
     def config(self) -> dict[str, Any]:
         return {"gain": self.gain, "z0": None if self.z0 is None else list(self.z0),
@@ -281,11 +294,7 @@ class HeadingPDSpec:
 def read_set_based(tab: TableReader, robot: RobotParameters, start) -> SetBasedSpec:
     from ..guidance.set_based import Obstacle, check_layout
     tab.choice("kind", ("set_based",))
-    path = tab.table("path")
-    path.choice("kind", ("line",), "line")
-    point = tuple(path.vector("point", 2, [0.0, 0.0]))
-    direction = path.angle("direction", 0.0)
-    path.finish()
+    point, direction = _read_straight_path(tab)
     default_margin = tab.number("mode_change_margin", 1.0, gt=0)
     obstacles = []
     entries = tab.tables("obstacles")

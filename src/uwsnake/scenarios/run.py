@@ -425,10 +425,7 @@ def _set_based_blocks(sc: RunScenario, model) -> list:
     blocks = [IdealSensors(model)]
     if gs.current_compensation:
         obs = sc.observer
-        z0 = obs.z0 if obs.z0 is not None else (
-            np.asarray(obs.initial_estimate if obs.initial_estimate is not None else (0.0, 0.0))
-            - obs.gain * np.asarray(sc.position))
-        blocks.append(CurrentObserver(gain=obs.gain, z0=z0))
+        blocks.append(CurrentObserver(gain=obs.gain, z0=obs.initial_state(sc.position)))
     blocks += [
         SetBasedGuidance(StraightLine(gs.point, gs.direction), gs.obstacles, path_gain=gs.path_gain,
                          circle_gain=gs.circle_gain, path_speed=gs.path_speed, circle_speed=gs.circle_speed,
@@ -456,10 +453,7 @@ def _vhc_blocks(sc: RunScenario, model) -> list:
     if gs is None:
         pass                                    # constant references: no current estimate needed
     elif obs.enabled:
-        z0 = obs.z0 if obs.z0 is not None else (
-            np.asarray(obs.initial_estimate if obs.initial_estimate is not None else (0.0, 0.0))
-            - obs.gain * np.asarray(sc.position))
-        blocks.append(CurrentObserver(gain=obs.gain, z0=z0))
+        blocks.append(CurrentObserver(gain=obs.gain, z0=obs.initial_state(sc.position)))
     else:                                       # Section 4.4.5: the known current replaces the observer
         blocks.append(_KnownCurrent(np.asarray(sc.current)))
     if gs is not None:

@@ -42,12 +42,13 @@ class ServoJoints(AbstractBlock):
 
     The joint command is ``phi_ref`` (from the gait, held by a sampled controller). Mamba's servos
     have internal proportional controllers (Appendix B) whose gains the thesis does not give; the
-    defaults (15 N m/rad, 0.7 N m s/rad, 5 N m) are our choice. On the complex Mamba model they
-    track the α = 30°, 90°/s gait of Section 6.4 with about 6° rms lag (the robot keeps ~90 % of
-    its ideal speed) and lag more as the frequency rises, as Section 4.4.3 saw near 150°/s. Much
-    stiffer servos (40 N m/rad, 0.5 N m s/rad) make the 10 Hz PD heading loop of (6.8), whose
-    θ̇_N is a difference of 10 Hz samples, flip φ0 between its limits every sample — a sampled-data
-    oscillation at the Nyquist frequency that the slower servos filter out. The damping term
+    defaults (30 N m/rad, 0.8 N m s/rad, 5 N m) are our choice: the softest servos with which the
+    Table 3.1 lateral-undulation experiment (α = 30° at 110°/s, the most demanding gait of the
+    experiments) still converges to the path; softer ones (15 N m/rad) lag by ~13° and the robot
+    cannot hold its heading. With these servos the 10 Hz PD heading loop (6.8) of the obstacle
+    experiments, whose θ̇_N is a difference of 10 Hz samples, makes φ0 chatter sample to sample
+    (a sampled-data oscillation near the Nyquist frequency, visible in the φ0 panel) while the
+    clearance is kept; softer servos filter it out. The damping term
     models the servo's own friction and back-EMF.
 
     Parameters
@@ -65,7 +66,7 @@ class ServoJoints(AbstractBlock):
     output_names = ("u",)
     feedthrough = True
 
-    def __init__(self, model: AbstractRobotModel, *, gain: float = 15.0, damping: float = 0.7,
+    def __init__(self, model: AbstractRobotModel, *, gain: float = 30.0, damping: float = 0.8,
                  torque_limit: float = 5.0) -> None:
         for key, v, strict in (("hardware.servo_gain", gain, True), ("hardware.servo_damping", damping, False),
                                ("hardware.torque_limit", torque_limit, True)):

@@ -11,7 +11,7 @@ Keys (SI; degrees only under ``*_deg``)::
     k_phi_0 = 2, k_phi_1 = 21, k_phi_2 = 60, k_phi_3 = 20   # orientation controller (5.24)
     phi0_max = 0.07                  # saturation level of g2 (5.1), m; default α (Section 5.4.1)
     compensate_lambda_ddot = false   # true: cancel the ψ3 λ̈ term of (5.21) (beyond the thesis)
-    saturation_stop_slope = 1e-6     # stop the run when g2'(φ0) falls below this (0: never)
+    saturation_stop_slope = 1e-4     # stop the run when g2'(φ0) falls below this (0: never)
     lambda_dot0 = 0.0                # initial λ̇ (rad/s; or lambda_dot0_deg_s)
     initial_estimate_joint = [0, 0]  # θ̂(0), m/s
     initial_estimate_velocity = [0, 0]   # θ̂_λ(0), m/s
@@ -95,7 +95,7 @@ def read_adaptive_control(tab: TableReader, *, robot: RobotParameters, current: 
         raise ScenarioError(str(exc)) from None
     phi0_max = tab.number("phi0_max", gait_amplitude, gt=0)
     compensate = tab.boolean("compensate_lambda_ddot", False)
-    stop = tab.number("saturation_stop_slope", 1e-6, ge=0, lt=1)
+    stop = tab.number("saturation_stop_slope", 1e-4, ge=0, lt=1)
     lambda_dot0 = tab.angle("lambda_dot0", 0.0, unit="deg_s")
     est_j = tuple(tab.vector("initial_estimate_joint", 2, [0.0, 0.0]))
     est_v = tuple(tab.vector("initial_estimate_velocity", 2, [0.0, 0.0]))

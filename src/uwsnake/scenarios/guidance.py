@@ -385,8 +385,8 @@ def read_hardware(tab: TableReader) -> HardwareSpec:
         position_noise=tab.number("position_noise", 0.0, ge=0),
         angle_noise=tab.angle("angle_noise", 0.0, ge=0),
         seed=tab.number("seed", 0, integer=True),
-        servo_gain=tab.number("servo_gain", 15.0, gt=0),
-        servo_damping=tab.number("servo_damping", 0.7, ge=0),
+        servo_gain=tab.number("servo_gain", 30.0, gt=0),
+        servo_damping=tab.number("servo_damping", 0.8, ge=0),
         torque_limit=tab.number("torque_limit", 5.0, gt=0),
         substeps=tab.number("substeps", 4, integer=True, ge=1))
     tab.finish()

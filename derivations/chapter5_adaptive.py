@@ -32,11 +32,11 @@ from __future__ import annotations
 
 import argparse
 import random
-import datetime as _dt
 import pathlib
 import sys
 import textwrap
 
+import mpmath
 import sympy as sp
 from sympy.printing.pycode import PythonCodePrinter
 
@@ -64,13 +64,15 @@ def zero(expr, *, points: int = 3, digits: int = 60) -> bool:
     if sp.count_ops(expr) < 400 and sp.expand(expr) == 0:
         return True
     syms = sorted(expr.free_symbols, key=lambda x: x.name)
+    f = sp.lambdify(syms, expr, modules="mpmath")
     rng = random.Random(12345)
-    for _ in range(points):
-        vals = {x: sp.Rational(rng.randint(50, 150), 100) * rng.choice((1, -1) if not x.is_positive else (1,))
-                for x in syms}
-        r = expr.evalf(digits, subs=vals)
-        if not r.is_number or abs(r) > sp.Float(10) ** (20 - digits):
-            return False
+    with mpmath.workdps(digits):
+        for _ in range(points):
+            vals = [mpmath.mpf(rng.randint(50, 150)) / 100 * (1 if x.is_positive else rng.choice((1, -1)))
+                    for x in syms]
+            r = f(*vals)
+            if not abs(r) < mpmath.mpf(10) ** (20 - digits):
+                return False
     return True
 
 
@@ -222,7 +224,6 @@ def velocity_controller(dv_t, dv_n, dv_theta):
     check(dz2 - (X_lambda * z1 - k_l2 * z2 - (beta2.T * (vc - est))[0]), "ż2 (5.15)")
     # (5.16) -> update law (5.17) (erratum: it updates θ̂_λ, the estimate)
     est_dot = -gamma_l * (beta1 * z1 + beta2 * z2)
-    dz1 = dv_t
     err = vc - est
     V2 = z1 ** 2 / 2 + z2 ** 2 / 2 + (err.T * err)[0] / (2 * gamma_l)
     dV2 = ddt(V2, {**rates, vc_x: 0, vc_y: 0})                   # constant current (Assumption 2)
@@ -241,7 +242,7 @@ def velocity_controller(dv_t, dv_n, dv_theta):
                       + Xphi_e * sp.diff(gp, phi0) * phi0_d ** 2 + Xphi_e * gp * u_phi) / X_lambda
                    - ((sp.diff(b1T, lam) * lam_d + sp.diff(b1T, phi0) * phi0_d + sp.diff(b1T, theta) * v_theta
                        - k_l1 * b1T) * est)[0] / X_lambda
-                   - (b1T * sp.Matrix([est_dx, est_dy]))[0] / X_lambda + (beta2.T.subs({}) * est)[0])
+                   - (b1T * sp.Matrix([est_dx, est_dy]))[0] / X_lambda + (beta2.T * est)[0])
     compare_with_thesis(u_lambda, printed_513, "u_λ (5.13)")
 
     u_lambda_law = u_lambda.subs({est_dx: est_dot[0], est_dy: est_dot[1]})
@@ -456,8 +457,7 @@ def generate(red, vel, ori) -> str:
         [("theta_dd", ori["theta_dd"]), ("theta_ddd", ori["theta_ddd"]), ("theta4_0", ori["theta4_0"]),
          ("theta4_uphi", ori["theta4_uphi"]), ("psi3", ori["psi3"]), ("nu", ori["nu"]),
          ("u_phi_thesis", ori["u_phi_thesis"]),
-         ("u_phi_compensated", ori["u_phi_comp"].subs({sp.Symbol("u_lambda0", real=True): sp.Symbol("u_lambda0"),
-                                                        sp.Symbol("u_lambda_b", real=True): sp.Symbol("u_lambda_b")}))]))
+         ("u_phi_compensated", ori["u_phi_comp"])]))
     # Lyapunov functions of (5.5) and (5.18) and their derivatives along the closed loop
     z1, z2, ex, ey = sp.symbols("z1 z2 err_x err_y", real=True)
     parts.append(_code(
@@ -499,10 +499,8 @@ def g2_tanh(phi0, phi0_max):
     return (phi0_max * t, d, -2.0 * t * d / phi0_max)
 '''
     # sanity: the hand-written g2_tanh equals the sympy derivatives
-    x = sp.Symbol("x")
     check(gexpr[1] - 1 / sp.cosh(phi0 / p0m) ** 2, "g2' = 1/cosh²(φ0/φ0,max)")
     check(sp.simplify(gexpr[2] - (-2 * sp.tanh(phi0 / p0m) / sp.cosh(phi0 / p0m) ** 2 / p0m)), "g2''")
-    del x
     return header + "\n\n" + "\n\n\n".join(parts) + "\n"
 
 

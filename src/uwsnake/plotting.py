@@ -42,6 +42,7 @@ __all__ = [
     "path_following_figure",
     "manoeuvring_figure",
     "obstacle_figure",
+    "adaptive_figure",
 ]
 
 _JOINT = re.compile(r"^phi_(\d+)$")
@@ -689,5 +690,53 @@ def obstacle_figure(result: Result, guidance, metrics: Mapping | None = None) ->
     c.set_title("(c) joint offset φ0", loc="left")
     d.set_ylabel("clearance [m]")
     d.set_title("(d) clearance: distance to centre − r_s", loc="left")
+    fig.suptitle(_title(result))
+    return fig
+
+
+def adaptive_figure(result: Result) -> Figure:
+    """The panels of Figs. 5.2–5.7: path; joint error norm and ‖u‖; v_t with v_ref and λ̇;
+    θ with θ_ref and φ0; both current estimates against the true current."""
+    fig = Figure(figsize=(13, 9), layout="constrained")
+    axs = fig.subplots(3, 3)
+    t = result.t
+    a = axs[0, 0]
+    a.plot(_signal(result, "p_x"), _signal(result, "p_y"), lw=1.0)
+    a.set_aspect("equal", adjustable="datalim")
+    a.set_xlabel("x [m]")
+    a.set_ylabel("y [m]")
+    a.set_title("(a) path of the CM", loc="left")
+    vc = (result.config or {}).get("current", {}).get("velocity", [0.0, 0.0])
+    u = [result[k] for k in sorted(result.signals) if re.match(r"^u_\d+$", k)]
+    panels = [
+        (axs[0, 1], "(b) joint error norm [m]", [("joint_error_norm", 1.0, "‖φ − φ_ref‖")]),
+        (axs[0, 2], "(c) ‖u‖ [N]", []),
+        (axs[1, 0], "(d) forward speed [cm/s]", [("v_t", 100.0, "v_t"), ("v_ref", 100.0, "v_ref")]),
+        (axs[1, 1], "(e) λ̇ [rad/s]", [("lambda_dot", 1.0, "λ̇")]),
+        (axs[1, 2], "(f) orientation [deg]", [("theta", 180 / np.pi, "θ"), ("theta_ref", 180 / np.pi, "θ_ref")]),
+        (axs[2, 0], "(g) joint offset φ0 [cm]", [("phi0", 100.0, "φ0")]),
+    ]
+    for ax, title, series in panels:
+        for key, scale, label in series:
+            if key in result.signals:
+                ax.plot(t, result[key] * scale, lw=0.9, label=label)
+        ax.set_title(title, loc="left")
+        if len(series) > 1:
+            ax.legend(fontsize=8)
+    if u:
+        axs[0, 2].plot(t, np.linalg.norm(np.column_stack(u), axis=1), lw=0.6)
+    for ax, prefix, title in ((axs[2, 1], "current_estimate_joint", "(h) joint controller's estimate [cm/s]"),
+                              (axs[2, 2], "current_estimate_velocity", "(i) velocity controller's estimate [cm/s]")):
+        for comp, col in ((0, "C0"), (1, "C1")):
+            key = f"{prefix}_{'xy'[comp]}"
+            if key in result.signals:
+                ax.plot(t, result[key] * 100, color=col, lw=1.0, label=f"estimate {'xy'[comp]}")
+            ax.axhline(vc[comp] * 100, color=col, ls="--", lw=0.8, label=f"true V_{'xy'[comp]}")
+        ax.set_title(title, loc="left")
+        ax.legend(fontsize=7)
+    for ax in axs.flat:
+        ax.grid(alpha=0.3)
+        if ax is not axs[0, 0]:
+            ax.set_xlabel("time [s]")
     fig.suptitle(_title(result))
     return fig

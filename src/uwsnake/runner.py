@@ -49,7 +49,14 @@ def simulate_scenario(sc: RunScenario, *, progress: Callable[[float], None] | No
 def _metrics(sc: RunScenario, result: Result) -> dict[str, Any]:
     """Run metrics plus those of the scenario's guidance layer."""
     metrics = run_metrics(result, average_from=sc.average_from, n_joints=sc.robot.n_links - 1)
-    if sc.path_following:
+    if sc.adaptive:
+        from .control.adaptive_diagnostics import adaptive_metrics
+        extra = adaptive_metrics(result)
+        message = extra.pop("saturation_message", "")
+        if message:
+            metrics["warnings"] = [message]
+        metrics.update(extra)
+    elif sc.path_following:
         import numpy as np
         path = sc.guidance.path
         result.signals["path_error"] = np.array([path.distance((x, y)) for x, y in zip(result["p_x"], result["p_y"])])
@@ -81,7 +88,10 @@ def execute_run(sc: RunScenario, out_dir: Path, *, progress: Callable[[float], N
         from . import plotting
         fig = plotting.overview_figure(res)
         out.files.append(plotting.save_figure(fig, out_dir / "overview.png"))
-        if sc.vhc:
+        if sc.adaptive:
+            fig = plotting.adaptive_figure(res)
+            out.files.append(plotting.save_figure(fig, out_dir / "adaptive.png"))
+        elif sc.vhc:
             fig = plotting.manoeuvring_figure(res, sc.guidance.path if sc.path_following else None)
             out.files.append(plotting.save_figure(fig, out_dir / "manoeuvring.png"))
         elif sc.set_based:
@@ -90,7 +100,8 @@ def execute_run(sc: RunScenario, out_dir: Path, *, progress: Callable[[float], N
         elif sc.guidance is not None:
             fig = plotting.path_following_figure(res, out.metrics)
             out.files.append(plotting.save_figure(fig, out_dir / "path_following.png"))
-    extra = {"units": {k: v for k, v in res.units.items()}, "warnings": list(sc.warnings)}
+    extra = {"units": {k: v for k, v in res.units.items()},
+             "warnings": list(sc.warnings) + list(out.metrics.pop("warnings", []))}
     out.files.insert(0, write_summary(out_dir, scenario=sc.name, status=res.status, message=res.message,
                                       metrics=out.metrics, config=res.config, extra=extra))
     return out

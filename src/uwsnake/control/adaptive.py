@@ -50,7 +50,7 @@ Errata and decisions (see also ``docs/thesis-decisions.md``):
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any, Mapping, Sequence
 
 import numpy as np

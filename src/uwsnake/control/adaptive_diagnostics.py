@@ -85,7 +85,12 @@ def persistence_of_excitation(result: Result, *, window: float = 20.0, start: fl
     ``pe_<which>_ratio``
         final λ_min/λ_max (0: rank-deficient, 1: isotropic excitation);
     ``pe_<which>_weak_direction_deg``
-        direction (inertial frame, degrees in (−90, 90]) of the least excited current component.
+        direction (inertial frame, degrees in (−90, 90]) of the least excited current component;
+    ``pe_<which>_best_min_eig`` / ``pe_<which>_best_time``
+        the largest λ_min(G) of any window of the whole run and where that window ends (turning
+        excites during the transient only: compare with ``pe_<which>_min_eig``);
+    ``pe_<which>_run_min_eig``
+        λ_min of the Gramian of the whole run (0: that direction was never excited at all).
 
     For N = 10 and δ = 40° the sum ēᵀΦ(λ) vanishes identically, so X_n ≡ 0 without turning: the
     velocity regressor only sees the current along the heading and ``pe_velocity_ratio`` ≈ 0;
@@ -100,6 +105,10 @@ def persistence_of_excitation(result: Result, *, window: float = 20.0, start: fl
         if not np.any(sel):
             sel = np.zeros_like(te, dtype=bool)
             sel[-1] = True
+        kb = int(np.argmax(w[:, 0]))
+        _, whole = _trapz_windows(np.asarray(result.t, dtype=float), _regressor_outer(result, which),
+                                  float(result.t[-1] - result.t[0]))
+        run_lo = float(np.linalg.eigvalsh(whole[-1])[0])
         lo, hi = w[-1]
         weak = v[-1][:, 0]
         ang = math.degrees(math.atan2(weak[1], weak[0]))
@@ -107,7 +116,8 @@ def persistence_of_excitation(result: Result, *, window: float = 20.0, start: fl
         out.update({f"pe_{which}_min_eig": float(w[sel, 0].min()), f"pe_{which}_final_min_eig": float(lo),
                     f"pe_{which}_final_max_eig": float(hi),
                     f"pe_{which}_ratio": float(lo / hi) if hi > 0 else 0.0,
-                    f"pe_{which}_weak_direction_deg": ang})
+                    f"pe_{which}_weak_direction_deg": ang, f"pe_{which}_best_min_eig": float(w[kb, 0]),
+                    f"pe_{which}_best_time": float(te[kb]), f"pe_{which}_run_min_eig": run_lo})
     return out
 
 
@@ -149,14 +159,16 @@ def saturation_diagnostic(result: Result, *, phi0_max: float | None = None,
     return out
 
 
-def lyapunov_functions(result: Result, *, current: Sequence[float], n_links: int, gains) -> dict[str, np.ndarray]:
+def lyapunov_functions(result: Result, *, current: Sequence[float], n_links: int, gains,
+                       robot=None) -> dict[str, np.ndarray]:
     """V of (5.5) and V2 of (5.18) along a run, with the derivatives the design gives them.
 
     ``V = |ξ1|²/2 + |ξ2|²/2 + |v_c − θ̂|²/(2γ_1)``, ``V̇ = −k_1|ξ1|² − k_2|ξ2|²`` (ξ1 = φ̃, ξ2 = φ̃̇ + k_1 φ̃);
     ``V2 = z1²/2 + z2²/2 + |v_c − θ̂_λ|²/(2γ_2)``, ``V̇2 = −(c_t/m + k_λ,1) z1² − k_λ,2 z2²`` — the latter
     only on Γ3 (φ = φ_ref, v_φ = φ̇_ref). ``current`` is the true v_c (the controllers never see it);
-    ``gains`` an :class:`~uwsnake.control.adaptive.AdaptiveGains`; c_t/m from ``result.config["robot"]``
-    or Mamba's. Returns arrays ``V_joint``, ``dV_joint``, ``V_velocity``, ``dV_velocity``.
+    ``gains`` an :class:`~uwsnake.control.adaptive.AdaptiveGains`; c_t/m from ``robot``
+    (:class:`~uwsnake.params.RobotParameters`) or else ``result.config["robot"]``.
+    Returns arrays ``V_joint``, ``dV_joint``, ``V_velocity``, ``dV_velocity``.
     """
     vc = np.asarray(current, dtype=float)
     k = n_links - 1
@@ -170,8 +182,13 @@ def lyapunov_functions(result: Result, *, current: Sequence[float], n_links: int
     a, b = np.sum(xi1 * xi1, axis=1), np.sum(xi2 * xi2, axis=1)
     V = 0.5 * a + 0.5 * b + np.sum(ej * ej, axis=1) / (2 * gains.gamma_1)
     dV = -gains.k_1 * a - gains.k_2 * b
-    robot = (result.config or {}).get("robot") or {}
-    ct_m = robot.get("c_t", 4.45) / robot.get("link_mass", 1.56)
+    if robot is not None:
+        ct_m = robot.c_t / robot.link_mass
+    else:
+        cfg = (result.config or {}).get("robot")
+        if not cfg:
+            raise ValueError("lyapunov_functions: give robot= or a result whose config has the robot parameters")
+        ct_m = cfg["c_t"] / cfg["link_mass"]
     z1, z2 = np.asarray(result["velocity_error"]), np.asarray(result["lambda_dot_error"])
     ev = vc[None, :] - np.column_stack([result["current_estimate_velocity_x"], result["current_estimate_velocity_y"]])
     V2 = 0.5 * z1 ** 2 + 0.5 * z2 ** 2 + np.sum(ev * ev, axis=1) / (2 * gains.gamma_2)

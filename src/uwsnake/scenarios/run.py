@@ -71,6 +71,12 @@ class RunScenario:
     hardware: HardwareSpec | None = None
 
     @property
+    def adaptive(self) -> bool:
+        """Adaptive backstepping from absolute velocities (Chapter 5)."""
+        from .adaptive import AdaptiveSpec
+        return isinstance(self.control, AdaptiveSpec)
+
+    @property
     def set_based(self) -> bool:
         """Set-based path following with obstacle avoidance (Chapter 6)."""
         return isinstance(self.guidance, SetBasedSpec)
@@ -121,9 +127,18 @@ class RunScenario:
         c_raw = data.get("control", {})
         c_kind = c_raw.get("kind") if isinstance(c_raw, Mapping) else None
         vhc = g_kind == "path_following" or (not g_raw and c_kind == "vhc")
+        adaptive = c_kind == "adaptive_backstepping"
+        if adaptive:
+            if model != "control_oriented":
+                raise ScenarioError(f"control.kind = 'adaptive_backstepping': the Chapter 5 controllers are designed on "
+                                    f"the control-oriented model; set model = \"control_oriented\" (got {model!r})")
+            for table in ("joint_control", "guidance", "observer"):
+                if data.get(table):
+                    raise ScenarioError(f"{table}: not used with control.kind = 'adaptive_backstepping' (the adaptive "
+                                        "stack has its own joint, velocity and orientation controllers); remove it")
         set_based = g_kind == "set_based"
         gtab = top.table("gait")
-        if vhc:
+        if vhc or adaptive:
             for k in ("frequency", "frequency_deg_s"):
                 if gtab.has(k):
                     raise ScenarioError(f"gait.{k}: with virtual holonomic constraints the gait frequency is the "
@@ -176,7 +191,17 @@ class RunScenario:
         ctab = top.table("control")
         control = None
         observer = None
-        if vhc:
+        if adaptive:
+            from .adaptive import read_adaptive_control
+            guidance = None
+            control = read_adaptive_control(ctab, robot=robot, current=current, gait_amplitude=gait.amplitude,
+                                            gait_phase_shift=gait.phase_shift, gait_profile=gait.profile)
+            if gait.offset.default != 0.0 or gait.offset.segments:
+                raise ScenarioError("gait.offset / gait.offset_schedule: the orientation controller (5.24) sets the "
+                                    "joint offset; remove them")
+            for k in ("guidance", "observer"):
+                top.known.append(k)
+        elif vhc:
             with_guidance = bool(g_raw)
             guidance = read_path_following(top.table("guidance")) if with_guidance else None
             top.known.append("guidance")
@@ -194,7 +219,9 @@ class RunScenario:
             guidance = read_guidance(top.table("guidance"))
             if top.table("observer").data:
                 raise ScenarioError("observer: the current observer belongs to [guidance] kind = \"path_following\"")
-        if vhc or set_based:
+        if adaptive:
+            pass
+        elif vhc or set_based:
             if gait.offset.default != 0.0 or gait.offset.segments:
                 raise ScenarioError("gait.offset / gait.offset_schedule: with [guidance] the heading controller "
                                     "sets the joint offset; remove them")
@@ -204,7 +231,8 @@ class RunScenario:
                 raise ScenarioError("gait.offset / gait.offset_schedule: with [guidance] the orientation controller "
                                     "sets the joint offset; remove them")
         elif ctab.data:
-            raise ScenarioError("control: a [control] table needs a [guidance] table (kind = \"integral_los\")")
+            raise ScenarioError("control: a [control] table needs a [guidance] table (kind = \"integral_los\"), "
+                                "kind = \"vhc\" or kind = \"adaptive_backstepping\"")
         if isinstance(guidance, ILOSSpec):
             caught.extend(_hopeless(model, robot, gait, current))
         if set_based and any(current) and not guidance.current_compensation:
@@ -369,6 +397,9 @@ def _ideal_loop(sc: RunScenario) -> ClosedLoop:
         kwargs["fluid"] = sc.fluid
     model = cls(sc.robot, **kwargs)
     g = sc.gait
+    if sc.adaptive:
+        from ..control.adaptive import adaptive_blocks
+        return ClosedLoop(adaptive_blocks(model, sc.control) + [model], name=sc.name)
     if sc.vhc:
         return ClosedLoop(_vhc_blocks(sc, model), name=sc.name)
     if sc.set_based:

@@ -36,7 +36,6 @@ class ThirdOrderReferenceFilter(AbstractBlock):
         Initial value of x (ẋ = ẍ = 0 initially).
     """
 
-    state_names = ("x", "x_dot", "x_ddot")
     feedthrough = False
 
     def __init__(self, name: str, *, input: str, outputs: tuple[str, str, str], omega: float, zeta: float = 1.0,
@@ -46,6 +45,7 @@ class ThirdOrderReferenceFilter(AbstractBlock):
         if not (math.isfinite(zeta) and zeta > 0):
             raise ValueError(f"{name}.zeta = {zeta!r}: must be a finite number > 0")
         self.name = name
+        self.state_names = (name, f"{name}_dot", f"{name}_ddot")     # x, ẋ, ẍ, named after the filter
         self.input_names = (input,)
         self.output_names = tuple(outputs)
         w, z = float(omega), float(zeta)
@@ -81,7 +81,6 @@ class SaturatedLowPass(AbstractBlock):
         f_c > 0, Hz.
     """
 
-    state_names = ("x",)
     feedthrough = True
 
     def __init__(self, name: str, *, input: str, outputs: tuple[str, str, str], limit: float, cutoff_hz: float,
@@ -91,6 +90,7 @@ class SaturatedLowPass(AbstractBlock):
         if not (math.isfinite(cutoff_hz) and cutoff_hz > 0):
             raise ValueError(f"{name}.cutoff_hz = {cutoff_hz!r}: must be a finite number > 0 (Hz)")
         self.name = name
+        self.state_names = (name,)
         self.input_names = (input,)
         self.output_names = tuple(outputs)
         self.limit = float(limit)

@@ -12,7 +12,6 @@ from uwsnake.cli import main
 from uwsnake.control.orientation import ModelBasedOrientationController
 from uwsnake.guidance import IntegralLOSGuidance, StraightLine, crab_angle
 from uwsnake.guidance.ilos import ilos_equilibrium
-from uwsnake.models import ControlOrientedModel
 from uwsnake.params import PRESETS
 from uwsnake.runner import simulate_scenario
 from uwsnake.scenarios import load_scenario_data

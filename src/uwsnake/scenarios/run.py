@@ -28,7 +28,6 @@ from .reader import ScenarioError, TableReader
 
 __all__ = ["RunScenario", "GaitSpec", "build_loop", "build_controller"]
 
-_TOP_KEYS_OF_STUDIES = ("study",)
 
 
 @dataclass(frozen=True)

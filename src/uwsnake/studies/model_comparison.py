@@ -220,7 +220,7 @@ def _write_tables(out_dir: Path, study: ComparisonStudy, rows: list[dict]) -> No
                         f"{r['amplitude']:.8g}", f"{r['mean_speed']:.8g}", f"{r['mean_speed_rel']:.8g}", r["status"]])
     idx = {(r["case"], r["gait"], r["model"], bool(any(r["current"]))): r for r in rows}
     t0, t1 = study.average_window
-    lines = [f"# Model comparison (thesis Section 2.4.4)", "",
+    lines = ["# Model comparison (thesis Section 2.4.4)", "",
              f"Average speed v̄ = time mean of |ṗ| over t ∈ [{t0:g} s, {t1:g} s], cm/s. "
              f"Current: {study.current_ratio:g} × the complex model's still-water v̄ of the case, "
              f"direction {math.degrees(study.current_direction):g}° from the x axis. "

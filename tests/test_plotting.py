@@ -96,7 +96,7 @@ def test_panel_reuses_given_axes(func, result):
 def test_all_lists_the_public_functions():
     assert set(plotting.__all__) == {"plot_path", "plot_orientation", "plot_joints", "plot_speed",
                                      "plot_torques", "overview_figure", "comparison_figure",
-                                     "save_figure", "gait_map_figure", "path_following_figure", "manoeuvring_figure", "obstacle_figure", "adaptive_figure"}
+                                     "save_figure", "gait_map_figure", "path_following_figure", "manoeuvring_figure", "obstacle_figure", "adaptive_figure", "animate"}
     assert all(callable(getattr(plotting, name)) for name in plotting.__all__)
 
 
@@ -283,3 +283,12 @@ def test_save_figure_writes_png(result, tmp_path):
     # 3 x 2 inches at 120 dpi: width and height from the IHDR chunk
     assert int.from_bytes(data[16:20], "big") == 360
     assert int.from_bytes(data[20:24], "big") == 240
+
+
+def test_animation_writes_a_gif(tmp_path):
+    from uwsnake.cli import main
+    out = tmp_path / "a"
+    assert main(["run", "case2-control-oriented-eel-like", "--set", "duration=2", "--set", "output_step=0.1",
+                 "--no-plots", "--animate", "--out", str(out)]) == 0
+    data = (out / "animation.gif").read_bytes()
+    assert data[:6] in (b"GIF89a", b"GIF87a") and len(data) > 1000

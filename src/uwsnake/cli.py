@@ -74,7 +74,7 @@ def _cmd_run(args) -> int:
     for w in sc.warnings:
         print(f"uwsnake: warning: {w}", file=sys.stderr)
     from .runner import execute_run
-    outcome = execute_run(sc, out, progress=_progress_printer(name), plots=not args.no_plots)
+    outcome = execute_run(sc, out, progress=_progress_printer(name), plots=not args.no_plots, animation=args.animate)
     if outcome.ok:
         m = outcome.metrics
         print(f"{name}: ok; mean speed {100 * m['mean_speed']:.3f} cm/s over t >= {m['average_from']:g} s; "
@@ -193,6 +193,7 @@ def _build_parser() -> argparse.ArgumentParser:
     r.add_argument("--jobs", type=int, default=max(1, min(2, os.cpu_count() or 1)),
                    help="parallel simulations for studies (default: up to 2)")
     r.add_argument("--no-plots", action="store_true", help="skip figures")
+    r.add_argument("--animate", action="store_true", help="also write animation.gif of the swimming robot")
     r.set_defaults(func=_cmd_run)
     _report_command(sub, "analyze", "averaging-theory prediction of a scenario's gait (Section 2.5)", _cmd_analyze)
     gm = sub.add_parser("gait-map", help="speed map over two gait parameters (2.63), optionally simulated")

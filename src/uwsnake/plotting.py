@@ -43,6 +43,7 @@ __all__ = [
     "manoeuvring_figure",
     "obstacle_figure",
     "adaptive_figure",
+    "animate",
 ]
 
 _JOINT = re.compile(r"^phi_(\d+)$")
@@ -740,3 +741,46 @@ def adaptive_figure(result: Result) -> Figure:
             ax.set_xlabel("time [s]")
     fig.suptitle(_title(result))
     return fig
+
+
+def animate(result: Result, path, *, frames: int = 120, fps: int = 15) -> Path:
+    """Write a GIF of the swimming robot (link CMs and the CM trail), ``frames`` evenly spaced in time.
+
+    Needs the logged link positions (``link_x_i``, ``link_y_i``). Pillow ships with matplotlib.
+    """
+    from matplotlib.animation import FuncAnimation, PillowWriter
+    xs = [k for k in result.signals if re.match(r"^link_x_\d+$", k)]
+    if not xs:
+        raise KeyError("no link positions in the result; call uwsnake.sim.logging.log_signals first")
+    n = len(xs)
+    LX = np.column_stack([result[f"link_x_{i}"] for i in range(1, n + 1)])
+    LY = np.column_stack([result[f"link_y_{i}"] for i in range(1, n + 1)])
+    idx = np.unique(np.linspace(0, len(result.t) - 1, max(2, frames)).astype(int))
+    fig = Figure(figsize=(6.4, 4.8), layout="constrained")
+    ax = fig.add_subplot()
+    pad = 0.3
+    ax.set_xlim(LX.min() - pad, LX.max() + pad)
+    ax.set_ylim(LY.min() - pad, LY.max() + pad)
+    ax.set_aspect("equal", adjustable="box")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.grid(alpha=0.3)
+    trail, = ax.plot([], [], lw=0.8, color="0.5")
+    body, = ax.plot([], [], "-o", ms=3, lw=2.0, color="C0")
+    head, = ax.plot([], [], "o", ms=6, color="C3")
+    title = ax.set_title("")
+    px, py = _signal(result, "p_x"), _signal(result, "p_y")
+
+    def draw(k):
+        i = idx[k]
+        trail.set_data(px[:i + 1], py[:i + 1])
+        body.set_data(LX[i], LY[i])
+        head.set_data([LX[i, -1]], [LY[i, -1]])
+        title.set_text(f"t = {result.t[i]:.1f} s")
+        return trail, body, head, title
+
+    anim = FuncAnimation(fig, draw, frames=len(idx), blit=False)
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    anim.save(path, writer=PillowWriter(fps=fps))
+    return path

@@ -75,7 +75,7 @@ def _metrics(sc: RunScenario, result: Result) -> dict[str, Any]:
 
 
 def execute_run(sc: RunScenario, out_dir: Path, *, progress: Callable[[float], None] | None = None,
-                plots: bool = True) -> RunOutcome:
+                plots: bool = True, animation: bool = False) -> RunOutcome:
     """Simulate ``sc`` and write ``summary.json``, ``timeseries.csv`` and figures into ``out_dir``.
 
     Files are written also when the simulation fails; they hold what was computed.
@@ -100,6 +100,9 @@ def execute_run(sc: RunScenario, out_dir: Path, *, progress: Callable[[float], N
         elif sc.guidance is not None:
             fig = plotting.path_following_figure(res, out.metrics)
             out.files.append(plotting.save_figure(fig, out_dir / "path_following.png"))
+    if animation and len(res.t) > 1:
+        from . import plotting
+        out.files.append(plotting.animate(res, out_dir / "animation.gif"))
     extra = {"units": {k: v for k, v in res.units.items()},
              "warnings": list(sc.warnings) + list(out.metrics.pop("warnings", []))}
     out.files.insert(0, write_summary(out_dir, scenario=sc.name, status=res.status, message=res.message,

@@ -102,7 +102,9 @@ def test_bad_obstacle_input_exits_2(capsys):
     for sets, needle in ((["guidance.obstacles=[]"], "at least one"),
                          (["guidance.obstacles=[{centre=[5,0],radius=0.5,safe_radius=1}]"], "not both"),
                          (["guidance.obstacles=[{centre=[5,0],safe_radius=1,mode_change_radius=0.5}]"],
-                          "mode_change_radius = 0.5")):
+                          "mode_change_radius = 0.5"),
+                         (["guidance.mode_change_radius=1.2"], "mode_change_radius = 1.2: must be > the safe radius"),
+                         (["guidance.mode_change_radius=3.0", "guidance.mode_change_margin=1.0"], "give one of them")):
         assert main(["run", "obstacle-left", "--set", "duration=1"] + [a for s in sets for a in ("--set", s)]) == 2
         err = capsys.readouterr().err
         assert needle in err and err.count("\n") == 1, err

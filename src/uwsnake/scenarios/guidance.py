@@ -295,7 +295,10 @@ def read_set_based(tab: TableReader, robot: RobotParameters, start) -> SetBasedS
     from ..guidance.set_based import Obstacle, check_layout
     tab.choice("kind", ("set_based",))
     point, direction = _read_straight_path(tab)
+    if tab.has("mode_change_margin") and tab.has("mode_change_radius"):
+        raise ScenarioError("guidance.mode_change_radius and guidance.mode_change_margin: give one of them")
     default_margin = tab.number("mode_change_margin", 1.0, gt=0)
+    default_radius = tab.number("mode_change_radius", None, gt=0)     # r_m for every obstacle
     obstacles = []
     entries = tab.tables("obstacles")
     if not entries:
@@ -312,7 +315,8 @@ def read_set_based(tab: TableReader, robot: RobotParameters, start) -> SetBasedS
             r_o = e.number("radius", gt=0)
             e.known.append("safe_radius")
             r_s = r_o + robot.body_length / 2.0                    # Remark 6.3
-        r_m = e.number("mode_change_radius", r_s + default_margin, gt=0)
+        r_m = e.number("mode_change_radius", default_radius if default_radius is not None else r_s + default_margin,
+                       gt=0)
         e.finish()
         obstacles.append(Obstacle(centre=centre, safe_radius=r_s, mode_change_radius=r_m))
     try:

@@ -103,11 +103,18 @@ def test_bad_obstacle_input_exits_2(capsys):
                          (["guidance.obstacles=[{centre=[5,0],radius=0.5,safe_radius=1}]"], "not both"),
                          (["guidance.obstacles=[{centre=[5,0],safe_radius=1,mode_change_radius=0.5}]"],
                           "mode_change_radius = 0.5"),
-                         (["guidance.mode_change_radius=1.2"], "mode_change_radius = 1.2: must be > the safe radius"),
-                         (["guidance.mode_change_radius=3.0", "guidance.mode_change_margin=1.0"], "give one of them")):
+                         (["guidance.mode_change_radius=1.2"], "mode_change_radius = 1.2: must be > the safe radius")):
         assert main(["run", "obstacle-left", "--set", "duration=1"] + [a for s in sets for a in ("--set", s)]) == 2
         err = capsys.readouterr().err
         assert needle in err and err.count("\n") == 1, err
+
+
+def test_global_mode_change_radius_wins_over_the_margin():
+    from uwsnake.scenarios import load_scenario_data
+    from uwsnake.scenarios.run import RunScenario
+    _, data = load_scenario_data("obstacle-left", ["guidance.mode_change_radius=3.0"])
+    sc = RunScenario.from_dict(data)
+    assert [o.mode_change_radius for o in sc.guidance.obstacles] == [3.0]
 
 
 def test_closed_loop_passes_the_obstacle_with_positive_clearance(tmp_path):

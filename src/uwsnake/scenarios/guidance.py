@@ -295,10 +295,8 @@ def read_set_based(tab: TableReader, robot: RobotParameters, start) -> SetBasedS
     from ..guidance.set_based import Obstacle, check_layout
     tab.choice("kind", ("set_based",))
     point, direction = _read_straight_path(tab)
-    if tab.has("mode_change_margin") and tab.has("mode_change_radius"):
-        raise ScenarioError("guidance.mode_change_radius and guidance.mode_change_margin: give one of them")
     default_margin = tab.number("mode_change_margin", 1.0, gt=0)
-    default_radius = tab.number("mode_change_radius", None, gt=0)     # r_m for every obstacle
+    default_radius = tab.number("mode_change_radius", None, gt=0)     # r_m for every obstacle; wins over the margin
     obstacles = []
     entries = tab.tables("obstacles")
     if not entries:

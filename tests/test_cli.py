@@ -125,3 +125,12 @@ def test_console_script_exit_status(tmp_path):
                           capture_output=True, text=True)
     assert proc.returncode == 2
     assert proc.stderr.count("\n") == 1 and "Traceback" not in proc.stderr
+
+
+def test_every_builtin_resolves_to_json(capsys):
+    """`uwsnake show` validates each built-in scenario and prints its resolved SI config as JSON."""
+    from uwsnake.scenarios import builtin_scenarios
+    for name in builtin_scenarios():
+        assert main(["show", name]) == 0, name
+        cfg = json.loads(capsys.readouterr().out)
+        assert isinstance(cfg, dict) and cfg

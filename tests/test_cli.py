@@ -134,3 +134,20 @@ def test_every_builtin_resolves_to_json(capsys):
         assert main(["show", name]) == 0, name
         cfg = json.loads(capsys.readouterr().out)
         assert isinstance(cfg, dict) and cfg
+
+
+def test_sweep_over_two_keys(tmp_path, capsys):
+    out = tmp_path / "sw"
+    assert main(["sweep", "case2-control-oriented-lateral-undulation", "--param", "gait.max_link_angle_deg=10,20",
+                 "--param", "gait.frequency_deg_s=60,120", "--set", "duration=15", "--jobs", "1",
+                 "--out", str(out)]) == 0
+    with open(out / "sweep.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    assert len(rows) == 4
+    v = {(float(r["gait.max_link_angle_deg"]), float(r["gait.frequency_deg_s"])): float(r["mean_speed"])
+         for r in rows}
+    # speed grows with amplitude and with frequency (Corollary 2.4)
+    assert v[(20, 60)] > v[(10, 60)] and v[(20, 120)] > v[(20, 60)]
+    assert (out / "sweep.png").stat().st_size > 0
+    assert main(["sweep", "showcase", "--param", "gait.frequency_deg_s=-1,2"]) == 2
+    assert "gait.frequency_deg_s" in capsys.readouterr().err

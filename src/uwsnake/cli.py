@@ -173,6 +173,18 @@ def _cmd_compare_hardware(args) -> int:
     return status
 
 
+def _cmd_sweep(args) -> int:
+    from .sweep import parse_sweep, run_sweep
+    params = [parse_sweep(p) for p in args.param]
+    name, data = load_scenario_data(args.scenario, args.set or [])
+    if "study" in data:
+        raise ScenarioError(f"scenario = {args.scenario!r}: sweep needs a single-run scenario, not a study")
+    out = Path(args.out) if args.out else Path("runs") / f"{name}-sweep"
+    status = run_sweep(data, name, params, out, metric=args.metric, jobs=args.jobs)
+    print(f"{name}: sweep {'ok' if status == 0 else 'with failed runs'}; outputs in {out}/")
+    return status
+
+
 def _report_command(sub, name: str, help_: str, func) -> None:
     """A sub-command that reads a scenario (with --set) and prints a report (or one JSON object)."""
     p = sub.add_parser(name, help=help_)
@@ -214,6 +226,15 @@ def _build_parser() -> argparse.ArgumentParser:
     ch.add_argument("--out", help="output directory (default runs/NAME-hardware-comparison)")
     ch.add_argument("--set", action="append", metavar="KEY=VALUE")
     ch.set_defaults(func=_cmd_compare_hardware)
+    sw = sub.add_parser("sweep", help="run a scenario over a grid of one or two keys and tabulate the metrics")
+    sw.add_argument("scenario")
+    sw.add_argument("--param", action="append", required=True, metavar="KEY=START:STOP:N",
+                    help="a scenario key and its values (START:STOP:N or v1,v2,...); once or twice")
+    sw.add_argument("--metric", default="mean_speed", help="metric to plot (default mean_speed)")
+    sw.add_argument("--jobs", type=int, default=max(1, min(2, os.cpu_count() or 1)))
+    sw.add_argument("--out", help="output directory (default runs/NAME-sweep)")
+    sw.add_argument("--set", action="append", metavar="KEY=VALUE")
+    sw.set_defaults(func=_cmd_sweep)
     s = sub.add_parser("scenarios", help="list the built-in scenarios")
     s.set_defaults(func=_cmd_scenarios)
     sh = sub.add_parser("show", help="print a scenario resolved to SI units (JSON)")

@@ -151,3 +151,25 @@ def test_sweep_over_two_keys(tmp_path, capsys):
     assert (out / "sweep.png").stat().st_size > 0
     assert main(["sweep", "showcase", "--param", "gait.frequency_deg_s=-1,2"]) == 2
     assert "gait.frequency_deg_s" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("backend", ["python", "auto"])
+def test_absurd_parameters_fail_fast_with_partial_files(tmp_path, capsys, backend):
+    """A robot of 1e-300 kg overflows at once: exit 1, a message giving time and cause, files written."""
+    out = tmp_path / "f"
+    code = main(["run", "case2-complex-lateral-undulation", "--out", str(out), "--no-plots",
+                 "--set", "robot.link_mass=1e-300", "--set", "robot.link_inertia=1e-300",
+                 "--set", f"solver.backend='{backend}'"])
+    assert code == 1
+    err = capsys.readouterr().err
+    assert "non-finite" in err and "t = " in err
+    s = json.loads((out / "summary.json").read_text())
+    assert s["status"] == "failed" and s["message"]
+    assert (out / "timeseries.csv").exists()
+
+
+def test_evaluation_budget_ends_a_crawling_run(tmp_path, capsys):
+    out = tmp_path / "b"
+    assert main(["run", "case2-control-oriented-lateral-undulation", "--out", str(out), "--no-plots",
+                 "--set", "solver.max_evaluations=200", "--set", "solver.backend='python'"]) == 1
+    assert "max_evaluations = 200" in capsys.readouterr().err

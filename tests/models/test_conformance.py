@@ -252,20 +252,23 @@ def _message_time(message: str) -> float:
 @pytest.mark.parametrize("model_cls", [ComplexModel, ControlOrientedModel])
 @pytest.mark.parametrize("method", ["RK45", "DOP853"])
 def test_nan_torque_fails_the_run_but_keeps_the_data(model_cls, method):
-    """Explicit RK methods shrink the step onto the first bad time: the run stops at t ≈ 1 s with
-    status "failed", a message naming that time, and the finite grid up to there (output step 0.01 s)."""
+    """The first evaluation with a non-finite derivative ends the run: status "failed", a message
+    naming that time (inside the step that crossed the fault at 1 s) and the quantity, and the
+    finite grid up to the last completed step (output step 0.01 s)."""
     m = model_cls(SMALL)
     r = simulate(ClosedLoop([_TorqueFailingAfter(m.n - 1), m]), 3.0, output_step=0.01,
                  solver=SolverOptions(method, backend="python"))
     assert r.status == "failed" and not r.ok
-    assert _message_time(r.message) == pytest.approx(1.0, abs=1e-3)
-    assert r.t[-1] == pytest.approx(1.0, abs=0.011)
+    assert "non-finite" in r.message and ("theta_dot" in r.message or "v_" in r.message)
+    assert 1.0 <= _message_time(r.message) < 1.0 + 0.5        # within one solver step after the fault
+    assert 0.5 < r.t[-1] <= 1.0
     assert r.states.shape == (len(r.t), len(m.state_names))
     assert np.all(np.isfinite(r.states))
     # what was kept is the real trajectory: it matches a run that never fails, up to 1 s
     ok = simulate(ClosedLoop([_TorqueFailingAfter(m.n - 1, t_fail=math.inf), m]), r.t[-1], output_step=0.01,
                   solver=SolverOptions(method, backend="python"))
-    np.testing.assert_allclose(r.states, ok.states[:len(r.t)], atol=1e-6)
+    # (different end times give different step sequences: agreement to the solver tolerance 1e-5)
+    np.testing.assert_allclose(r.states, ok.states[:len(r.t)], atol=2e-5)
 
 
 @pytest.mark.parametrize("model_cls", [ComplexModel, ControlOrientedModel])
@@ -277,8 +280,8 @@ def test_nan_torque_with_lsoda(model_cls):
                  solver=SolverOptions("LSODA", backend="python"))
     assert r.status == "failed"
     assert "non-finite" in r.message or "failed" in r.message or "NaN" in r.message
-    assert 1.0 - 0.1 < r.t[-1] <= 1.0
-    assert _message_time(r.message) >= r.t[-1]
+    assert 0.5 < r.t[-1] <= 1.0
+    assert _message_time(r.message) >= 1.0
     assert np.all(np.isfinite(r.states))
 
 

@@ -207,18 +207,17 @@ def test_step_size_below_time_resolution_fails_like_reference():
 
 
 def test_non_finite_derivative_at_start_fails_with_time():
-    """θ̇ = 1e160 overflows θ̇² in the drag and Coriolis terms.
-
-    Not compared with the reference: SciPy's RK45 gets a NaN initial step from a non-finite
-    derivative and never leaves its step loop.
-    """
+    """θ̇ = 1e160 overflows θ̇² in the drag and Coriolis terms: both backends stop at t = 0 with a
+    non-finite derivative (SciPy's RK45 on its own would get a NaN initial step and never return)."""
     loop = make_loop("complex")
     x0 = loop.initial_state()
     x0[loop.state_slice("plant")][12:22] = 1e160   # theta_dot_1..10
     got = simulate_fast(loop, 5.0, solver=rk45(1e-5), x0=x0)
     assert got.status == "failed"
-    assert "t = 0 s" in got.message and "not finite" in got.message
+    assert "t = 0 s" in got.message and "non-finite" in got.message
     assert len(got.t) == 1
+    ref = simulate(loop, 5.0, solver=SolverOptions("RK45", rtol=1e-5, atol=1e-5, backend="python"), x0=x0)
+    assert ref.status == "failed" and "t = 0 s" in ref.message and "non-finite" in ref.message
 
 
 def test_non_finite_initial_state():

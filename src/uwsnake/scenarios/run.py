@@ -173,7 +173,8 @@ class RunScenario:
         solver = SolverOptions(method=method, rtol=sol.number("rtol", 1e-5, gt=0, lt=1),
                                atol=sol.number("atol", 1e-5, gt=0, lt=1),
                                max_step=sol.number("max_step", math.inf, gt=0) if sol.has("max_step") else math.inf,
-                               backend=backend)
+                               backend=backend,
+                               max_evaluations=sol.number("max_evaluations", 10_000_000, integer=True, gt=0))
         if backend == "compiled" and method != "RK45":
             raise ScenarioError(f"solver.backend = 'compiled': needs solver.method = 'RK45' (got {method!r})")
         sol.finish()
@@ -272,6 +273,7 @@ class RunScenario:
                                  if self.joint_kind == "pd" else {})},
             "initial": {"position": list(self.position), "heading": self.heading},
             "solver": {"method": self.solver.method, "backend": self.solver.backend,
+                       "max_evaluations": self.solver.max_evaluations,
                        "rtol": self.solver.rtol, "atol": self.solver.atol,
                        "max_step": None if math.isinf(self.solver.max_step) else self.solver.max_step},
             "fluid": {"linear_drag": self.fluid.linear_drag, "quadratic_drag": self.fluid.quadratic_drag,

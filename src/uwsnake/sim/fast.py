@@ -61,7 +61,7 @@ from ..models.complex import ComplexModel
 from ..models.control_oriented import ControlOrientedModel
 from ..models.hydrodynamics import FluidModel
 from .blocks import ClosedLoop
-from .simulate import Result, SolverOptions, _bad
+from .simulate import Result, SolverOptions, _bad, _too_many
 
 try:  # numba is optional: without it the module imports, supports() is False
     from numba import njit
@@ -75,13 +75,15 @@ except ImportError:  # pragma: no cover - exercised only without numba
         return lambda f: f
 
 __all__ = ["NUMBA_AVAILABLE", "supports", "unsupported_reason", "simulate_fast",
-           "STATUS_OK", "STATUS_STEP_TOO_SMALL", "STATUS_NONFINITE_STATE", "STATUS_NONFINITE_RHS"]
+           "STATUS_OK", "STATUS_STEP_TOO_SMALL", "STATUS_NONFINITE_STATE", "STATUS_NONFINITE_RHS",
+           "STATUS_TOO_MANY_EVALUATIONS"]
 
 #: Kernel status codes.
 STATUS_OK = 0
 STATUS_STEP_TOO_SMALL = 1
 STATUS_NONFINITE_STATE = 2
 STATUS_NONFINITE_RHS = 3
+STATUS_TOO_MANY_EVALUATIONS = 4
 
 _KIND_COMPLEX = 0
 _KIND_CONTROL_ORIENTED = 1
@@ -321,7 +323,7 @@ def _all_finite(v):  # pragma: no cover
 
 @njit(cache=True, error_model="numpy")
 def _integrate(kind, y0, seg_t, seg_phi0, t_grid, X, rtol, atol, max_step,
-               par, mat1, mat2, mat3, amp, phase, y_last):  # pragma: no cover - compiled
+               par, mat1, mat2, mat3, amp, phase, y_last, max_rhs):  # pragma: no cover - compiled
     """Dormand–Prince 5(4) over the segments ``[seg_t[i], seg_t[i+1]]``, SciPy-RK45 step control.
 
     Fills ``X[1:]`` on ``t_grid`` (``X[0]`` is the initial state) and leaves the last state
@@ -394,6 +396,9 @@ def _integrate(kind, y0, seg_t, seg_phi0, t_grid, X, rtol, atol, max_step,
                 if not (h_abs >= min_step):
                     y_last[:] = y
                     return 1, filled, t, n_rhs
+                if n_rhs > max_rhs:
+                    y_last[:] = y
+                    return 4, filled, t, n_rhs
                 h = h_abs
                 t_new = t + h
                 if t_new - b > 0.0:
@@ -427,6 +432,9 @@ def _integrate(kind, y0, seg_t, seg_phi0, t_grid, X, rtol, atol, max_step,
                     q = e * h / sc
                     acc2 += q * q
                 error_norm = math.sqrt(acc2) / math.sqrt(n)
+                if not math.isfinite(error_norm):      # a non-finite derivative inside the step
+                    y_last[:] = y
+                    return 3, filled, t, n_rhs
                 if error_norm < 1.0:
                     if error_norm == 0.0:
                         factor = _MAX_FACTOR
@@ -634,14 +642,16 @@ def simulate_fast(loop: ClosedLoop, t_final: float, *, t_start: float = 0.0, out
     y_last = np.empty_like(x)
     status, filled, t_reached, n_rhs = _integrate(
         kind, x, seg_t, seg_phi0, t_grid, X, rtol, float(solver.atol), float(solver.max_step),
-        par, m1, m2, m3, amp, phase, y_last)
+        par, m1, m2, m3, amp, phase, y_last, int(solver.max_evaluations))
     message = ""
     if status == STATUS_STEP_TOO_SMALL:
         message = f"solver RK45 failed at t = {t_reached:.6g} s: {_TOO_SMALL_STEP}"
     elif status == STATUS_NONFINITE_STATE:
         message = f"state {_bad(names, y_last)} became non-finite at t = {t_reached:.6g} s"
+    elif status == STATUS_TOO_MANY_EVALUATIONS:
+        message = _too_many(solver, t_reached)
     elif status == STATUS_NONFINITE_RHS:
-        message = (f"solver RK45 failed at t = {t_reached:.6g} s: the derivative is not finite "
-                   "where the segment starts, so no initial step can be chosen")
+        message = (f"solver RK45 failed at t = {t_reached:.6g} s: the derivative became non-finite "
+                   "(the state left the model's domain or overflowed)")
     return Result(t=t_grid[:filled].copy(), states=X[:filled].copy(), state_names=names,
                   status="ok" if status == STATUS_OK else "failed", message=message, n_rhs=int(n_rhs))

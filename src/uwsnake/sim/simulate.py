@@ -26,6 +26,9 @@ class SolverOptions:
     method is Dormand–Prince ``RK45`` (as ode45); ``LSODA`` switches between Adams and BDF by
     itself and suits stiff loops (PD joint laws on the complex model).
 
+    ``max_evaluations`` bounds the right-hand-side evaluations: a problem so stiff (or so badly
+    scaled) that the solver crawls ends as a failed run with a message instead of never returning.
+
     ``backend``: ``"auto"`` runs loops that :mod:`uwsnake.sim.fast` supports (gait + feedback-
     linearising joint control + either model, with RK45) on the compiled backend, everything
     else on SciPy; ``"compiled"`` insists on the compiled backend; ``"python"`` never uses it.
@@ -37,6 +40,7 @@ class SolverOptions:
     atol: float = 1e-5
     max_step: float = math.inf
     backend: str = "auto"
+    max_evaluations: int = 10_000_000
 
     def __post_init__(self) -> None:
         if self.method not in SOLVERS:
@@ -49,6 +53,8 @@ class SolverOptions:
                 raise ValueError(f"solver.{key} = {v!r}: must be a number in (0, 1)")
         if not (isinstance(self.max_step, (int, float)) and self.max_step > 0):
             raise ValueError(f"solver.max_step = {self.max_step!r}: must be > 0")
+        if not (isinstance(self.max_evaluations, int) and self.max_evaluations > 0):
+            raise ValueError(f"solver.max_evaluations = {self.max_evaluations!r}: must be an integer > 0")
 
 
 @dataclass
@@ -155,12 +161,20 @@ def simulate(loop: ClosedLoop, t_final: float, *, t_start: float = 0.0, output_s
     def fun(t, y):
         count[0] += 1
         last_t[0] = t
-        return loop.derivatives(t, y)
+        if count[0] > solver.max_evaluations:
+            raise _Stop(_too_many(solver, t))
+        dy = loop.derivatives(t, y)
+        if not np.all(np.isfinite(dy)):
+            raise _Stop(f"the derivative of {_bad(names, dy)} became non-finite at t = {t:.6g} s "
+                        "(the state left the model's domain or overflowed)")
+        return dy
 
     cls = SOLVERS[solver.method]
     bps = sorted({t_start, t_final, *loop.breakpoints(t_start, t_final), *samples})
     status, message = "ok", ""
     t_now = t_start
+    errstate = np.errstate(over="ignore", invalid="ignore", divide="ignore")   # failures are reported below
+    errstate.__enter__()
     try:
         if not np.all(np.isfinite(x)):
             raise _Stop(f"initial state {_bad(names, x)} is not finite")
@@ -202,11 +216,19 @@ def simulate(loop: ClosedLoop, t_final: float, *, t_start: float = 0.0, output_s
     except (ArithmeticError, ValueError, np.linalg.LinAlgError) as exc:
         status, message = "failed", (f"simulation stopped at t = {last_t[0]:.6g} s (last completed step at "
                                      f"{t_now:.6g} s): {type(exc).__name__}: {exc}")
+    finally:
+        errstate.__exit__(None, None, None)
     if status == "ok" and filled < n_out:      # grid point within rounding of t_final
         X[filled:] = x
         filled = n_out
     return Result(t=t_grid[:filled].copy(), states=X[:filled].copy(), state_names=names,
                   status=status, message=message, n_rhs=count[0])
+
+
+def _too_many(solver: "SolverOptions", t: float) -> str:
+    return (f"solver {solver.method} stopped at t = {t:.6g} s after solver.max_evaluations = "
+            f"{solver.max_evaluations} evaluations: the problem is too stiff or badly scaled for this method "
+            "(try method = \"LSODA\" or check the parameters)")
 
 
 def _bad(names, y) -> str:

@@ -10,14 +10,13 @@ from __future__ import annotations
 import copy
 import csv
 import math
-import sys
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any, Mapping
 
 import numpy as np
 
 from .io import write_summary
+from .parallel import counter, parallel_map
 from .scenarios.reader import ScenarioError, apply_override
 from .scenarios.run import RunScenario
 
@@ -73,21 +72,7 @@ def run_sweep(data: Mapping[str, Any], name: str, params: list[tuple[str, list[A
     if len(params) == 2:
         grid = [g + [(params[1][0], w)] for g in grid for w in params[1][1]]
     scenarios = [(_point(data, name, g), g) for g in grid]            # validates every point first
-    rows = []
-    verbose = sys.stderr.isatty()
-    if jobs > 1:
-        with ProcessPoolExecutor(max_workers=jobs) as pool:
-            for k, row in enumerate(pool.map(_run, scenarios)):
-                rows.append(row)
-                if verbose:
-                    print(f"\rsweep: {k + 1}/{len(scenarios)}", end="", file=sys.stderr, flush=True)
-    else:
-        for k, s in enumerate(scenarios):
-            rows.append(_run(s))
-            if verbose:
-                print(f"\rsweep: {k + 1}/{len(scenarios)}", end="", file=sys.stderr, flush=True)
-    if verbose:
-        print(file=sys.stderr)
+    rows = parallel_map(_run, scenarios, jobs=jobs, on_result=counter("sweep"))
     if metric not in rows[0]:
         raise ScenarioError(f"--metric {metric!r}: not a metric of this scenario; available: "
                             f"{', '.join(k for k in rows[0] if k not in dict(grid[0]) and k != 'status')}")

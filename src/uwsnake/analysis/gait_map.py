@@ -18,8 +18,6 @@ from __future__ import annotations
 
 import copy
 import math
-import sys
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Mapping
@@ -28,6 +26,7 @@ import numpy as np
 
 from ..gaits import joint_amplitude_control_oriented
 from ..io import write_summary
+from ..parallel import counter, parallel_map
 from ..scenarios.reader import ScenarioError
 from ..scenarios.run import RunScenario
 from .averaging import relative_forward_speed
@@ -175,21 +174,8 @@ def run_gait_map(data: Mapping[str, Any], name: str, x: Axis, y: Axis, out_dir: 
             for j, yv in enumerate(y.values):
                 for i, xv in enumerate(x.values):
                     tasks.append((i, j, model, _scenario_for(data, base, {x.name: xv, y.name: yv}, model)))
-        verbose = sys.stderr.isatty() if verbose is None else verbose
-        rows = []
-        if jobs > 1:
-            with ProcessPoolExecutor(max_workers=jobs) as pool:
-                for k, row in enumerate(pool.map(_simulate_point, tasks)):
-                    rows.append(row)
-                    if verbose:
-                        print(f"\rgait-map: {k + 1}/{len(tasks)} simulations", end="", file=sys.stderr, flush=True)
-        else:
-            for k, t in enumerate(tasks):
-                rows.append(_simulate_point(t))
-                if verbose:
-                    print(f"\rgait-map: {k + 1}/{len(tasks)} simulations", end="", file=sys.stderr, flush=True)
-        if verbose:
-            print(file=sys.stderr)
+        rows = parallel_map(_simulate_point, tasks, jobs=jobs, on_result=counter("gait-map simulations",
+                                                                                    enabled=verbose))
         for i, j, model, v, msg in rows:
             sims[model][j, i] = v
             if msg:

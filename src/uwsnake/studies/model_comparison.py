@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import math
 import sys
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Mapping
@@ -27,6 +26,7 @@ from typing import Any, Callable, Mapping
 import numpy as np
 
 from ..io import write_summary
+from ..parallel import parallel_map
 from ..scenarios.reader import ScenarioError, TableReader
 from ..scenarios.run import RunScenario
 
@@ -152,17 +152,7 @@ def _run_cell(args) -> dict[str, Any]:
 
 
 def _map(jobs: int, tasks: list, report: Callable[[dict], None]) -> list[dict]:
-    out = []
-    if jobs <= 1:
-        for t in tasks:
-            out.append(_run_cell(t))
-            report(out[-1])
-        return out
-    with ProcessPoolExecutor(max_workers=jobs) as pool:
-        for row in pool.map(_run_cell, tasks):
-            out.append(row)
-            report(row)
-    return out
+    return parallel_map(_run_cell, tasks, jobs=jobs, on_result=lambda k, n, row: report(row))
 
 
 def run_model_comparison(data: Mapping[str, Any], out_dir: Path, *, jobs: int = 1, verbose: bool | None = None) -> int:

@@ -13,11 +13,10 @@ import math
 from pathlib import Path
 from typing import Any, Mapping
 
-import numpy as np
 
 from .io import write_summary
 from .parallel import counter, parallel_map
-from .scenarios.reader import ScenarioError, apply_override
+from .scenarios.reader import ScenarioError, apply_override, parse_grid
 from .scenarios.run import RunScenario
 
 __all__ = ["parse_sweep", "run_sweep"]
@@ -32,14 +31,7 @@ def parse_sweep(text: str) -> tuple[str, list[Any]]:
     if not key:
         raise ScenarioError(f"--param {text!r}: the key must be a dotted scenario key such as gait.frequency_deg_s")
     try:
-        if ":" in spec:
-            a, b, n = spec.split(":")
-            n = int(n)
-            if n < 2:
-                raise ValueError
-            values = [float(v) for v in np.linspace(float(a), float(b), n)]
-        else:
-            values = [tomllib.loads(f"v = {v.strip()}")["v"] for v in spec.split(",")]
+        values = parse_grid(spec, lambda v: tomllib.loads(f"v = {v}")["v"])
     except (ValueError, tomllib.TOMLDecodeError):
         raise ScenarioError(f"--param {text!r}: values must be START:STOP:N (N >= 2) or a comma list of TOML "
                             "values") from None

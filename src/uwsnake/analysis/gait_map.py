@@ -27,7 +27,7 @@ import numpy as np
 from ..gaits import joint_amplitude_control_oriented
 from ..io import write_summary
 from ..parallel import counter, parallel_map
-from ..scenarios.reader import ScenarioError
+from ..scenarios.reader import ScenarioError, parse_grid
 from ..scenarios.run import RunScenario
 from .averaging import relative_forward_speed
 
@@ -62,14 +62,7 @@ def parse_axis(text: str, option: str) -> Axis:
         extra = f" (did you mean {hint[0]!r}?)" if hint else ""
         raise ScenarioError(f"{option} {name!r}: must be one of {', '.join(AXES)}{extra}")
     try:
-        if ":" in spec:
-            a, b, n = spec.split(":")
-            n = int(n)
-            if n < 2:
-                raise ValueError
-            vals = np.linspace(float(a), float(b), n)
-        else:
-            vals = np.array([float(v) for v in spec.split(",")])
+        vals = np.array(parse_grid(spec))
     except ValueError:
         raise ScenarioError(f"{option} {text!r}: values must be START:STOP:N (N >= 2) or a comma list of numbers") \
             from None

@@ -13,7 +13,7 @@ import math
 import tomllib
 from typing import Any, Mapping, Sequence
 
-__all__ = ["ScenarioError", "TableReader", "apply_override", "parse_override"]
+__all__ = ["ScenarioError", "TableReader", "apply_override", "parse_override", "parse_grid"]
 
 _MISSING = object()
 
@@ -226,3 +226,15 @@ def apply_override(data: dict[str, Any], parts: list[str], value: Any) -> None:
             raise ScenarioError(f"--set {'.'.join(parts)}: {'.'.join(parts[:i + 1])} is not a table")
         node = nxt
     node[parts[-1]] = value
+
+
+def parse_grid(spec: str, item=float) -> list[Any]:
+    """Values of a grid option: ``START:STOP:N`` (N >= 2 evenly spaced floats) or ``v1,v2,...``,
+    each parsed by ``item``. Raises ``ValueError`` (the caller words the one-line message)."""
+    if ":" in spec:
+        a, b, n = spec.split(":")
+        if int(n) < 2:
+            raise ValueError("need N >= 2")
+        start, stop, count = float(a), float(b), int(n)
+        return [start + (stop - start) * k / (count - 1) for k in range(count)]
+    return [item(v.strip()) for v in spec.split(",")]

@@ -1,12 +1,13 @@
-"""Wall time of a 200 s closed-loop run of each model: reference NumPy path vs compiled backend.
+"""Wall time of a 200 s closed-loop run of each model: block-by-block evaluation vs the fused compiled loop.
 
 Scenario: Case 2 of Table 2.4 (θ_max = 20°, ω = 120°/s, δ = 40°), lateral undulation, the
 offset schedule of Section 2.4.4 (φ0 = α/6 on [40, 70) s, −α/6 on [130, 160) s), no current,
 feedback-linearising joint control with k_p = 20, k_d = 5, rtol = atol = 1e-5, output every
-0.01 s. The reference path is ``uwsnake.sim.simulate`` (SciPy RK45 and LSODA); the compiled
-one is ``uwsnake.sim.fast.simulate_fast`` (its first call, which compiles the kernels or loads
-them from numba's cache, is timed separately; a cold compile is measured in a subprocess
-with an empty cache).
+0.01 s. The reference path evaluates the blocks one by one (``backend = "python"``; each block
+calls its compiled kernel) under SciPy RK45 and LSODA; the fused path is the diagram compiled
+into one right-hand side with the compiled Dormand–Prince integrator (``backend = "compiled"``;
+its first call, which compiles or loads from numba's cache, is timed separately; a cold compile
+is measured in a subprocess with empty caches).
 
 Run:  python benchmarks/bench_models.py [--repeat 3] [--no-cold]
 """
@@ -29,7 +30,7 @@ from uwsnake.gaits import (OffsetSchedule, SinusoidalGait, amplitude_profile, jo
 from uwsnake.models import ComplexModel, ControlOrientedModel
 from uwsnake.params import PRESETS
 from uwsnake.sim import ClosedLoop, SolverOptions, simulate
-from uwsnake.sim import fast
+from uwsnake.sim.fuse import unfusable_reason
 
 T_FINAL = 200.0
 TOL = 1e-5
@@ -69,13 +70,13 @@ def best_of(fn, repeat: int):
 
 
 def cold_compile_seconds() -> float | None:
-    """First-call time of simulate_fast in a fresh interpreter with an empty numba cache."""
+    """First-call time of the fused loop in a fresh interpreter with empty numba and uwsnake caches."""
     code = ("import time, sys; sys.path.insert(0, %r); import bench_models as b; "
-            "from uwsnake.sim import fast, SolverOptions; L = b.case2_loop('complex'); "
-            "t0 = time.perf_counter(); fast.simulate_fast(L, 1.0, solver=SolverOptions('RK45', %g, %g)); "
+            "from uwsnake.sim import simulate, SolverOptions; L = b.case2_loop('complex'); "
+            "t0 = time.perf_counter(); simulate(L, 1.0, solver=SolverOptions('RK45', %g, %g, backend='compiled')); "
             "print(time.perf_counter() - t0)") % (os.path.dirname(os.path.abspath(__file__)), TOL, TOL)
     with tempfile.TemporaryDirectory() as cache:
-        env = dict(os.environ, NUMBA_CACHE_DIR=cache)
+        env = dict(os.environ, NUMBA_CACHE_DIR=cache, UWSNAKE_CACHE_DIR=cache)
         try:
             out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
                                  timeout=600, check=True)
@@ -86,7 +87,7 @@ def cold_compile_seconds() -> float | None:
 
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--repeat", type=int, default=3, help="runs per reference measurement (fast: 3x)")
+    ap.add_argument("--repeat", type=int, default=3, help="runs per reference measurement (fused: 3x)")
     ap.add_argument("--no-cold", action="store_true", help="skip the cold-compile measurement")
     args = ap.parse_args(argv)
 
@@ -98,18 +99,18 @@ def main(argv=None) -> None:
             solver = SolverOptions(method=method, rtol=TOL, atol=TOL, backend="python")
             wall, res = best_of(lambda: simulate(loop, T_FINAL, solver=solver), args.repeat)
             rows.append((kind, f"reference {method}", wall, res))
-        if fast.supports(loop):
-            solver = SolverOptions(method="RK45", rtol=TOL, atol=TOL)
+        if unfusable_reason(loop) is None:
+            solver = SolverOptions(method="RK45", rtol=TOL, atol=TOL, backend="compiled")
             t0 = time.perf_counter()
-            fast.simulate_fast(loop, T_FINAL, solver=solver)
+            simulate(loop, T_FINAL, solver=solver)
             first_call[kind] = time.perf_counter() - t0
-            wall, res = best_of(lambda: fast.simulate_fast(loop, T_FINAL, solver=solver), 3 * args.repeat)
-            rows.append((kind, "fast RK45 (numba)", wall, res))
+            wall, res = best_of(lambda: simulate(loop, T_FINAL, solver=solver), 3 * args.repeat)
+            rows.append((kind, "fused RK45 (numba)", wall, res))
         else:
-            print(f"fast backend unavailable for {kind}: {fast.unsupported_reason(loop)}")
+            print(f"fused loop unavailable for {kind}: {unfusable_reason(loop)}")
 
     print(f"200 s closed loop, Case 2 lateral undulation, rtol = atol = {TOL:g}; best of "
-          f"{args.repeat} (reference) / {3 * args.repeat} (fast) runs; {os.cpu_count()} CPUs\n")
+          f"{args.repeat} (reference) / {3 * args.repeat} (fused) runs; {os.cpu_count()} CPUs\n")
     head = (f"{'model':<17} {'path':<19} {'wall [s]':>9} {'sim s / wall s':>15} {'n_rhs':>7} "
             f"{'v̄[10,40] cm/s':>15} {'status':>7}")
     print(head)
@@ -119,7 +120,7 @@ def main(argv=None) -> None:
         print(f"{kind:<17} {path:<19} {wall:>9.4f} {T_FINAL / wall:>15.0f} {res.n_rhs:>7d} {v:>15.5f} {res.status:>7}")
     print()
     for kind, t in first_call.items():
-        print(f"first simulate_fast call ({kind}, this process; compile or cache load + run): {t:.3f} s")
+        print(f"first fused call ({kind}, this process; compile or cache load + run): {t:.3f} s")
     if first_call and not args.no_cold:
         cold = cold_compile_seconds()
         print("cold compile (empty numba cache, fresh interpreter, first 1 s run): "

@@ -5,8 +5,13 @@ Run from the repository root::
     .venv/bin/python derivations/chapter5_adaptive.py            # derive, check, write the module
     .venv/bin/python derivations/chapter5_adaptive.py --check    # derive, check, compare with the module
 
-It writes ``src/uwsnake/control/_adaptive_generated.py`` (plain ``math``/``numpy`` code; sympy is
-only needed here). Every step below starts from the control-oriented model (2.33) with the current
+It writes ``src/uwsnake/control/_adaptive_generated.py``: compiled kernels, i.e. module-level
+``@njit`` functions (:func:`uwsnake.sim.kernel.njit`) on floats and flat float64 arrays, which the
+block kernels of :mod:`uwsnake.control.adaptive` call (sympy is only needed here). Before writing,
+the generated source is executed as plain Python and compared, at random points, with the derived
+expressions it was printed from (and the joint law with the solution of its matching condition).
+
+Every step below starts from the control-oriented model (2.33) with the current
 (2.20) and asserts the identities the backstepping design relies on; where the thesis prints a
 formula, the printed form (with the errata of DESIGN.md §6) is compared with the derived one, and a
 mismatch that is a misprint is recorded in ``FINDINGS`` (printed at the end).
@@ -372,36 +377,68 @@ def joint_controller(n: int):
         compare_with_thesis(u_sol, u_as_printed, "u of (5.2) as printed, X_t = (c_n/m) A Dᵀ φ",
                             "X_t must be (c_p/m) A Dᵀ φ to cancel the propulsion term of (2.33e); βᵀ = X_t [cos θ, sin θ] "
                             "((N−1)×2), not X_t R_θᵀ")
+    return {"n": n, "phi": list(ph), "v_phi": list(vph), "phi_ref": list(r0), "dphi_ref": list(r1),
+            "ddphi_ref": list(r2), "est": (jx, jy), "gains": (k1, k2, gam), "A": A, "D": D,
+            "u": u_sol, "est_dot": est_dot}
 
 
 # --------------------------------------------------------------------------------------------
 # code generation
 
 #: The joint law in N-generic matrix form; ``joint_controller`` above proves, for N = 3 and 4, that
-#: this formula is the solution of the matching condition and gives the closed loop (5.4), (5.5).
-JOINT_TEMPLATE = '''def joint_law(phi, v_phi, theta, v_t, phi_ref, dphi_ref, ddphi_ref, est_x, est_y, k_1, k_2, gamma, c_n, c_p, m,
-              ADT, DDT_inv):
+#: this formula is the solution of the matching condition and gives the closed loop (5.4), (5.5),
+#: and ``check_generated`` evaluates this code against that solution.
+JOINT_TEMPLATE = '''@njit
+def joint_law(phi, v_phi, theta, v_t, phi_ref, dphi_ref, ddphi_ref, est_x, est_y, k_1, k_2, gamma, c_n, c_p, m,
+              ADT, DDT_inv, u, e1, xi2, X_t):  # pragma: no cover - compiled
     """Adaptive joint controller (5.2) (errata: X_t = (c_p/m) A Dᵀ φ, βᵀ = X_t [cos θ, sin θ]).
 
     u = m (D Dᵀ)⁻¹ [(c_n/m) v_φ − X_t v_t + βᵀ θ̂ + φ̈_ref − (k1 + k2) φ̃̇ − (1 + k1 k2) φ̃],
-    θ̂̇ = −γ β ξ2 with ξ1 = φ̃, ξ2 = φ̃̇ + k1 φ̃. Returns (u, est_dot_x, est_dot_y, xi1, xi2).
+    θ̂̇ = −γ β ξ2 with ξ1 = φ̃, ξ2 = φ̃̇ + k1 φ̃.
+
+    ``phi``, ``v_phi`` (m, m/s), ``phi_ref``, ``dphi_ref``, ``ddphi_ref``: K = N − 1 values each;
+    ``theta`` (rad), ``v_t`` (m/s), ``est_x``, ``est_y`` = θ̂ (m/s); ``ADT`` = A Dᵀ and
+    ``DDT_inv`` = (D Dᵀ)⁻¹ as flat row-major K×K arrays. Fills ``u`` (joint forces, N), ``e1`` = ξ1 = φ̃ (m),
+    ``xi2`` = ξ2 (m/s) and ``X_t`` (1/s), K values each; returns ``(est_dot_x, est_dot_y)`` = θ̂̇.
     """
-    e1 = phi - phi_ref
-    e2 = v_phi - dphi_ref
-    X_t = (c_p / m) * (ADT @ phi)
-    c, s = cos(theta), sin(theta)
-    xi2 = e2 + k_1 * e1
-    beta_est = X_t * (c * est_x + s * est_y)
-    rhs = (c_n / m) * v_phi - X_t * v_t + beta_est + ddphi_ref - (k_1 + k_2) * e2 - (1.0 + k_1 * k_2) * e1
-    u = m * (DDT_inv @ rhs)
-    w = float(X_t @ xi2)
-    return (u, -gamma * c * w, -gamma * s * w, e1, xi2)
+    k = phi.shape[0]
+    cm = c_p / m
+    c = cos(theta)
+    s = sin(theta)
+    w_est = c * est_x + s * est_y
+    rhs = np.empty(k)
+    for i in range(k):
+        acc = 0.0
+        for j in range(k):
+            acc += ADT[i * k + j] * phi[j]
+        X_t[i] = cm * acc
+    w = 0.0
+    for i in range(k):
+        e1[i] = phi[i] - phi_ref[i]
+        e2 = v_phi[i] - dphi_ref[i]
+        xi2[i] = e2 + k_1 * e1[i]
+        rhs[i] = ((c_n / m) * v_phi[i] - X_t[i] * v_t + X_t[i] * w_est + ddphi_ref[i] - (k_1 + k_2) * e2
+                  - (1.0 + k_1 * k_2) * e1[i])
+        w += X_t[i] * xi2[i]
+    for i in range(k):
+        acc = 0.0
+        for j in range(k):
+            acc += DDT_inv[i * k + j] * rhs[j]
+        u[i] = m * acc
+    return (-gamma * c * w, -gamma * s * w)
 
 
-def lyapunov_joint(xi1, xi2, err_x, err_y, k_1, k_2, gamma):
-    """V of (5.5), ξ1ᵀξ1/2 + ξ2ᵀξ2/2 + |θ̃|²/(2γ), and V̇ = −k1 ξ1ᵀξ1 − k2 ξ2ᵀξ2 along the closed loop."""
-    a = float(xi1 @ xi1)
-    b = float(xi2 @ xi2)
+@njit
+def lyapunov_joint(xi1, xi2, err_x, err_y, k_1, k_2, gamma):  # pragma: no cover - compiled
+    """V of (5.5), ξ1ᵀξ1/2 + ξ2ᵀξ2/2 + |θ̃|²/(2γ), and V̇ = −k1 ξ1ᵀξ1 − k2 ξ2ᵀξ2 along the closed loop.
+
+    ``xi1``, ``xi2``: K = N − 1 values each; ``err_x``, ``err_y`` = θ̃ = v_c − θ̂ (m/s).
+    """
+    a = 0.0
+    b = 0.0
+    for i in range(xi1.shape[0]):
+        a += xi1[i] * xi1[i]
+        b += xi2[i] * xi2[i]
     return (0.5 * a + 0.5 * b + (err_x * err_x + err_y * err_y) / (2.0 * gamma), -k_1 * a - k_2 * b)'''
 
 PARAMS = ("c_t", "c_n", "c_p", "m", "N", "lambda_1", "lambda_2", "s_a", "s_b",
@@ -409,13 +446,26 @@ PARAMS = ("c_t", "c_n", "c_p", "m", "N", "lambda_1", "lambda_2", "s_a", "s_b",
           "k_l1", "k_l2", "gamma_l", "k_p0", "k_p1", "k_p2", "k_p3")
 
 
+#: How the generated module imports the decorator (``check_generated`` replaces it by the identity).
+NJIT_IMPORT = "from ..sim.kernel import njit"
+
+
 def _code(name: str, args: list[str], doc: str, outputs: list[tuple[str, sp.Expr]]) -> str:
-    """A plain-Python function returning ``outputs`` (common subexpressions shared)."""
+    """A compiled (``@njit``) function returning the tuple ``outputs`` (common subexpressions shared).
+
+    ``P`` is the flat float64 parameter vector in the order of ``PARAMS``; the function reads the
+    entries it needs by index, so ``P`` may be a slice of a block's parameter vector (or a tuple).
+    """
     exprs = [to_numbers(e) for _, e in outputs]
     repl, reduced = sp.cse(exprs, symbols=sp.numbered_symbols("t"), optimizations="basic")
+    used = set().union(*(sp.sympify(e).free_symbols for e in exprs))
+    used = {x.name for x in used}
     printer = PythonCodePrinter({"fully_qualified_modules": False, "standard": "python3"})
-    lines = [f"def {name}({', '.join(args)}, P):", textwrap.indent(f'"""{doc}"""', "    ")]
-    lines.append(f"    ({', '.join(PARAMS)}) = P")
+    lines = ["@njit", f"def {name}({', '.join(args)}, P):  # pragma: no cover - compiled",
+             textwrap.indent(f'"""{doc}"""', "    ")]
+    for i, key in enumerate(PARAMS):
+        if key in used:
+            lines.append(f"    {key} = P[{i}]")
     for sym, e in repl:
         lines.append(f"    {sym} = {printer.doprint(e)}")
     for (oname, _), e in zip(outputs, reduced):
@@ -424,84 +474,165 @@ def _code(name: str, args: list[str], doc: str, outputs: list[tuple[str, sp.Expr
     return "\n".join(lines).replace("math.", "")
 
 
-def generate(red, vel, ori) -> str:
+def generated_functions(red, vel, ori) -> list[tuple[str, list[str], str, list[tuple[str, sp.Expr]]]]:
+    """The functions printed by :func:`_code`: ``(name, arguments, docstring, [(output, expression)])``."""
     dv_t, dv_n, dv_theta = red
     st = ["lam", "lam_dot", "phi0", "phi0_dot", "theta", "v_theta"]
     g = ["G0", "G1", "G2"]
-    parts = []
-    parts.append(_code(
-        "reduced_dynamics", st + ["v_t", "v_n", "vc_x", "vc_y"] + g,
-        "(v̇_t, v̇_n, v̇_θ) of (2.33g, h, f) on Γ3 (5.3), with the true current (for checks).",
-        [("dv_t", dv_t), ("dv_n", dv_n), ("dv_theta", dv_theta)]))
-    parts.append(_code(
-        "velocity_law", st + ["v_t", "v_n", "est_x", "est_y", "v_ref"] + g,
-        "Adaptive velocity controller (5.8), (5.13), (5.14), (5.17).\n\n"
-        "Returns z1, z2, ζ, X_n, X_λ, β_λ,1 (2), β_λ,2 (2), θ̂̇_λ (2), u_λ0 and b with u_λ = u_λ0 + b u_φ.",
-        [("z1", vel["z1"]), ("z2", vel["z2"]), ("zeta", vel["zeta"]), ("X_n", vel["X_n"]),
-         ("X_lambda", vel["X_lambda"]), ("beta1_x", vel["beta1"][0]), ("beta1_y", vel["beta1"][1]),
-         ("beta2_x", vel["beta2"][0]), ("beta2_y", vel["beta2"][1]), ("est_dot_x", vel["est_dot"][0]),
-         ("est_dot_y", vel["est_dot"][1]), ("u_lambda0", vel["u_lambda0"]), ("u_lambda_b", vel["u_lambda_b"])]))
-    parts.append(_code(
-        "velocity_zeta_dot", st + ["v_t", "v_n", "est_x", "est_y", "v_ref", "vc_x", "vc_y", "u_phi", "est_dot_x",
-                                   "est_dot_y"] + g,
-        "ζ of (5.8) and its time derivative ζ̇ (5.11)–(5.12) along the reduced dynamics with the true\n"
-        "current, and X_λ with Ẋ_λ (for finite-difference checks).",
-        [("zeta", vel["zeta"]), ("zeta_dot", vel["zeta_dot"]), ("X_lambda", vel["X_lambda"]),
-         ("dX_lambda", vel["dX_lambda"])]))
-    parts.append(_code(
-        "orientation_law", st + ["est_x", "est_y", "v_ref", "theta_err", "u_lambda0", "u_lambda_b"] + g,
-        "Orientation controller (5.20)–(5.24) with the current estimate θ̂_λ (Assumption 10).\n\n"
-        "Returns θ̈, θ⁽³⁾ (from the model, with the estimate), θ⁽⁴⁾ at u = 0, the coefficients ψ1 g2' of u_φ\n"
-        "and ψ3 of λ̈ in (5.21), ν (pole placement), u_φ of (5.24) (ψ3 λ̈ uncompensated) and u_φ with\n"
-        "ψ3 λ̈ compensated through u_λ = u_λ0 + b u_φ.",
-        [("theta_dd", ori["theta_dd"]), ("theta_ddd", ori["theta_ddd"]), ("theta4_0", ori["theta4_0"]),
-         ("theta4_uphi", ori["theta4_uphi"]), ("psi3", ori["psi3"]), ("nu", ori["nu"]),
-         ("u_phi_thesis", ori["u_phi_thesis"]),
-         ("u_phi_compensated", ori["u_phi_comp"])]))
-    # Lyapunov functions of (5.5) and (5.18) and their derivatives along the closed loop
     z1, z2, ex, ey = sp.symbols("z1 z2 err_x err_y", real=True)
-    parts.append(_code(
-        "lyapunov_velocity", ["z1", "z2", "err_x", "err_y"],
-        "V2 = z1²/2 + z2²/2 + |θ̃_λ|²/(2γ_λ) of Section 5.2.2 and its derivative (5.18) along the closed loop\n"
-        "(θ̃_λ = v_c − θ̂_λ).",
-        [("V2", z1 ** 2 / 2 + z2 ** 2 / 2 + (ex ** 2 + ey ** 2) / (2 * gamma_l)),
-         ("dV2", -(c_t / m + k_l1) * z1 ** 2 - k_l2 * z2 ** 2)]))
-    parts.append(JOINT_TEMPLATE)
-    # g2 = φ0,max tanh(φ0/φ0,max) and its derivatives
-    p0m = sp.Symbol("phi0_max", positive=True)
-    gt = p0m * sp.tanh(phi0 / p0m)
-    gexpr = [sp.simplify(sp.diff(gt, phi0, i)) for i in range(3)]
-    header = f'''"""GENERATED FILE — do not edit. Produced by ``{COMMAND}``
-(sympy {sp.__version__}) from the control-oriented model (2.33); see derivations/README.md.
+    return [
+        ("reduced_dynamics", st + ["v_t", "v_n", "vc_x", "vc_y"] + g,
+         "(v̇_t, v̇_n, v̇_θ) of (2.33g, h, f) on Γ3 (5.3), with the true current (for checks).",
+         [("dv_t", dv_t), ("dv_n", dv_n), ("dv_theta", dv_theta)]),
+        ("velocity_law", st + ["v_t", "v_n", "est_x", "est_y", "v_ref"] + g,
+         "Adaptive velocity controller (5.8), (5.13), (5.14), (5.17).\n\n"
+         "Returns z1, z2, ζ, X_n, X_λ, β_λ,1 (2), β_λ,2 (2), θ̂̇_λ (2), u_λ0 and b with u_λ = u_λ0 + b u_φ.",
+         [("z1", vel["z1"]), ("z2", vel["z2"]), ("zeta", vel["zeta"]), ("X_n", vel["X_n"]),
+          ("X_lambda", vel["X_lambda"]), ("beta1_x", vel["beta1"][0]), ("beta1_y", vel["beta1"][1]),
+          ("beta2_x", vel["beta2"][0]), ("beta2_y", vel["beta2"][1]), ("est_dot_x", vel["est_dot"][0]),
+          ("est_dot_y", vel["est_dot"][1]), ("u_lambda0", vel["u_lambda0"]), ("u_lambda_b", vel["u_lambda_b"])]),
+        ("x_lambda", ["lam", "G0"],
+         "X_λ(λ, φ0) after (5.7), the coefficient of −λ̇ in v̇_t on Γ3, which (5.8a) divides by.\n\n"
+         "``lam`` in rad, ``G0`` = g2(φ0) in m; X_λ in m/(s·rad) (v̇_t in m/s² per rad/s of λ̇).",
+         [("X_lambda", vel["X_lambda"])]),
+        ("velocity_zeta_dot", st + ["v_t", "v_n", "est_x", "est_y", "v_ref", "vc_x", "vc_y", "u_phi", "est_dot_x",
+                                    "est_dot_y"] + g,
+         "ζ of (5.8) and its time derivative ζ̇ (5.11)–(5.12) along the reduced dynamics with the true\n"
+         "current, and X_λ with Ẋ_λ (for finite-difference checks).",
+         [("zeta", vel["zeta"]), ("zeta_dot", vel["zeta_dot"]), ("X_lambda", vel["X_lambda"]),
+          ("dX_lambda", vel["dX_lambda"])]),
+        ("orientation_law", st + ["est_x", "est_y", "v_ref", "theta_err", "u_lambda0", "u_lambda_b"] + g,
+         "Orientation controller (5.20)–(5.24) with the current estimate θ̂_λ (Assumption 10).\n\n"
+         "Returns θ̈, θ⁽³⁾ (from the model, with the estimate), θ⁽⁴⁾ at u = 0, the coefficients ψ1 g2' of u_φ\n"
+         "and ψ3 of λ̈ in (5.21), ν (pole placement), u_φ of (5.24) (ψ3 λ̈ uncompensated) and u_φ with\n"
+         "ψ3 λ̈ compensated through u_λ = u_λ0 + b u_φ.",
+         [("theta_dd", ori["theta_dd"]), ("theta_ddd", ori["theta_ddd"]), ("theta4_0", ori["theta4_0"]),
+          ("theta4_uphi", ori["theta4_uphi"]), ("psi3", ori["psi3"]), ("nu", ori["nu"]),
+          ("u_phi_thesis", ori["u_phi_thesis"]),
+          ("u_phi_compensated", ori["u_phi_comp"])]),
+        # the Lyapunov function of (5.18) and its derivative along the closed loop
+        ("lyapunov_velocity", ["z1", "z2", "err_x", "err_y"],
+         "V2 = z1²/2 + z2²/2 + |θ̃_λ|²/(2γ_λ) of Section 5.2.2 and its derivative (5.18) along the closed loop\n"
+         "(θ̃_λ = v_c − θ̂_λ).",
+         [("V2", z1 ** 2 / 2 + z2 ** 2 / 2 + (ex ** 2 + ey ** 2) / (2 * gamma_l)),
+          ("dV2", -(c_t / m + k_l1) * z1 ** 2 - k_l2 * z2 ** 2)]),
+    ]
 
-Symbols: the parameter tuple ``P`` holds, in order, ``{", ".join(PARAMS)}``
+
+HEADER = '''"""GENERATED FILE — do not edit. Produced by ``{command}``
+(sympy {sympy_version}) from the control-oriented model (2.33); see derivations/README.md.
+
+Compiled kernels: every function is a module-level ``@njit`` function (:func:`uwsnake.sim.kernel.njit`)
+on floats and flat float64 arrays, callable from other kernels and from Python; the block kernels
+of :mod:`uwsnake.control.adaptive` call them. Results are returned as tuples of floats (the joint
+law fills the arrays it is given).
+
+Symbols: the parameter vector ``P`` (a flat float64 array, or a tuple) holds, in order,
+``{params_list}``
 (model (2.33)/(2.32), the gait invariants s_a = ēᵀa, s_b = ēᵀb, q_xy = xᵀ A D̄ y of
 Φ(λ) = a cos λ + b sin λ, and the gains of Table 5.1). ``G0, G1, G2`` are g2(φ0), g2'(φ0), g2''(φ0).
 Angles in rad, lengths in m, velocities in m/s.
 """
 
-from math import cos, sin, tanh, cosh
+from math import cos, cosh, sin, tanh
 
 import numpy as np
 
-__all__ = ["PARAMS", "g2_tanh", "reduced_dynamics", "velocity_law", "velocity_zeta_dot", "orientation_law",
-           "lyapunov_velocity", "joint_law", "lyapunov_joint"]
+{njit_import}
 
-#: Order of the parameter tuple ``P``.
-PARAMS = {PARAMS!r}
+{all_list}
+
+#: Order of the parameter vector ``P``.
+PARAMS = {params!r}
 
 
-def g2_tanh(phi0, phi0_max):
-    """g2 = φ0,max tanh(φ0/φ0,max) of Section 5.4.1 and its first two derivatives."""
+@njit
+def g2_tanh(phi0, phi0_max):  # pragma: no cover - compiled
+    """g2 = φ0,max tanh(φ0/φ0,max) of Section 5.4.1 and its first two derivatives.
+
+    ``phi0``, ``phi0_max`` in m; returns ``(g2 (m), g2' (1), g2'' (1/m))``; g2' = g2'' = 0 beyond
+    |φ0| = 350 φ0,max (where 1/cosh² underflows).
+    """
     x = phi0 / phi0_max
     t = tanh(x)
     d = 1.0 / cosh(x) ** 2 if abs(x) < 350.0 else 0.0
     return (phi0_max * t, d, -2.0 * t * d / phi0_max)
 '''
+
+
+def generate(functions) -> str:
+    parts = [_code(*f) for f in functions]
+    parts.append(JOINT_TEMPLATE)
+    # g2 = φ0,max tanh(φ0/φ0,max) and its derivatives
+    p0m = sp.Symbol("phi0_max", positive=True)
+    gt = p0m * sp.tanh(phi0 / p0m)
+    gexpr = [sp.simplify(sp.diff(gt, phi0, i)) for i in range(3)]
+    names = ["PARAMS", "g2_tanh"] + [f[0] for f in functions] + ["joint_law", "lyapunov_joint"]
+    all_list = textwrap.fill(", ".join(f'"{x}"' for x in names), width=110, initial_indent="__all__ = [",
+                             subsequent_indent="           ") + "]"
+    header = HEADER.format(command=COMMAND, sympy_version=sp.__version__, params_list=", ".join(PARAMS),
+                           njit_import=NJIT_IMPORT, all_list=all_list, params=PARAMS)
     # sanity: the hand-written g2_tanh equals the sympy derivatives
     check(gexpr[1] - 1 / sp.cosh(phi0 / p0m) ** 2, "g2' = 1/cosh²(φ0/φ0,max)")
     check(sp.simplify(gexpr[2] - (-2 * sp.tanh(phi0 / p0m) / sp.cosh(phi0 / p0m) ** 2 / p0m)), "g2''")
     return header + "\n\n" + "\n\n\n".join(parts) + "\n"
+
+
+def _close(a, b, what: str, rtol: float = 1e-8) -> None:
+    if not abs(a - b) <= rtol * max(1.0, abs(b)):
+        raise AssertionError(f"derivation check failed: {what}: generated code gives {a!r}, the derivation {b!r}")
+
+
+def check_generated(code: str, functions, joints, *, points: int = 3) -> None:
+    """Execute the generated ``code`` as plain Python (``njit`` → identity) and compare every function
+    with the expressions it was printed from, and ``joint_law`` with the solution u of the matching
+    condition of (5.2) and the update law θ̂̇ = −γ β ξ2 (``joints``: what :func:`joint_controller`
+    returned), at random points. This catches printing slips (``1/2``, precedence, a parameter read
+    from the wrong entry of ``P``, a wrong index in the joint law's loops) that the symbolic checks
+    cannot see."""
+    import numpy as np
+    print("generated code against the derivation")
+    ns: dict = {}
+    exec(compile(code.replace(NJIT_IMPORT, "njit = lambda f: f"), "<generated>", "exec"), ns)
+    rng = random.Random(2017)
+    for name, args, _, outputs in functions:
+        fn = ns[name]
+        exprs = [to_numbers(e) for _, e in outputs]
+        syms = sorted(set().union(*(sp.sympify(e).free_symbols for e in exprs)), key=lambda x: x.name)
+        lam_fns = [sp.lambdify(syms, e, modules="math") for e in exprs]
+        for _ in range(points):
+            vals = {x.name: rng.uniform(0.5, 1.5) for x in syms}
+            vals.update({a: rng.uniform(0.5, 1.5) for a in args if a not in vals})
+            P = np.array([vals.get(key, rng.uniform(0.5, 1.5)) for key in PARAMS])
+            got = fn(*(vals[a] for a in args), P)
+            assert len(got) == len(outputs), name
+            for (oname, _), f, v in zip(outputs, lam_fns, got):
+                _close(v, f(*(vals[x.name] for x in syms)), f"{name}: {oname}")
+        print(f"  ok  {name}: generated code = derived expressions")
+    for J in joints:
+        n, k = J["n"], J["n"] - 1
+        for _ in range(points):
+            num = {x: rng.uniform(-1, 1) for x in (J["phi"] + J["v_phi"] + J["phi_ref"] + J["dphi_ref"]
+                                                   + J["ddphi_ref"] + list(J["est"]))}
+            num.update({theta: rng.uniform(-3, 3), v_t: rng.uniform(-1, 1), c_n: rng.uniform(1, 5),
+                        c_p: rng.uniform(1, 5), m: rng.uniform(0.5, 2)})
+            num.update({x: rng.uniform(0.5, 3) for x in J["gains"]})
+
+            def arr(xs):
+                return np.array([float(num[x]) for x in xs])
+
+            ADT = np.array((J["A"] * J["D"].T).tolist(), dtype=float).ravel()
+            DDT_inv = np.array((J["D"] * J["D"].T).inv().tolist(), dtype=float).ravel()
+            u, e1, xi2, X_t = (np.zeros(k) for _ in range(4))
+            est_dot = ns["joint_law"](arr(J["phi"]), arr(J["v_phi"]), float(num[theta]), float(num[v_t]),
+                                      arr(J["phi_ref"]), arr(J["dphi_ref"]), arr(J["ddphi_ref"]),
+                                      *(float(num[x]) for x in J["est"]), *(float(num[x]) for x in J["gains"]),
+                                      float(num[c_n]), float(num[c_p]), float(num[m]), ADT, DDT_inv, u, e1, xi2, X_t)
+            for i in range(k):
+                _close(u[i], float(J["u"][i].subs(num)), f"joint_law (N = {n}): u_{i + 1}")
+            for i in range(2):
+                _close(est_dot[i], float(J["est_dot"][i].subs(num)), f"joint_law (N = {n}): est_dot[{i}]")
+        print(f"  ok  joint_law, N = {n}: generated code = solution of the matching condition of (5.2)")
 
 
 def main(argv=None) -> int:
@@ -512,9 +643,10 @@ def main(argv=None) -> int:
     red = reduced_model()
     vel = velocity_controller(*red)
     ori = orientation_controller()
-    for n in (3, 4):
-        joint_controller(n)
-    code = generate(red, vel, ori)
+    joints = [joint_controller(n) for n in (3, 4)]
+    functions = generated_functions(red, vel, ori)
+    code = generate(functions)
+    check_generated(code, functions, joints)
     print("\nfindings (misprints in Chapter 5 found by the derivation):")
     for f in FINDINGS or ["(none beyond DESIGN.md §6)"]:
         print("  -", f)

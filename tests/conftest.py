@@ -18,10 +18,7 @@ from uwsnake.models import ComplexModel, ControlOrientedModel
 from uwsnake.params import PRESETS
 from uwsnake.sim import AbstractBlock, ClosedLoop, SolverOptions
 
-try:  # the optional compiled backend of the standard gait loop
-    from uwsnake.sim.fast import NUMBA_AVAILABLE
-except ImportError:  # pragma: no cover
-    NUMBA_AVAILABLE = False
+from uwsnake.sim.kernel import NUMBA_AVAILABLE
 
 #: Case 2 of Table 2.4: theta_max = 20 deg, omega = 120 deg/s, delta = 40 deg (= 2 pi / (N - 1) for N = 10).
 CASE_2 = {"theta_max": math.radians(20.0), "omega": math.radians(120.0), "delta": math.radians(40.0)}

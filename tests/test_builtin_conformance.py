@@ -22,27 +22,31 @@ def test_blocks_of_builtin_scenario_conform(name):
     _, data = load_scenario_data(name)
     loop = build_loop(RunScenario.from_dict(data, name=name))
     x = loop.initial_state()
+    z = loop.initial_discrete_state()
     assert x.shape == (len(loop.state_names),) and _finite(x)
+    assert z.shape == (len(loop.discrete_state_names),) and _finite(z)
     t = 0.5
     if loop.sampled:
-        x = loop.update(0.0, x)
-    sig = loop.signals(t, x)
+        z = loop.update(0.0, x, None, z)
+    sig = loop.signals(t, x, None, z)
     for b in loop.blocks:
         xb = x[loop.state_slice(b.name)]
+        zb = z[loop.discrete_slice(b.name)]
+        extra = (zb,) if b.discrete_state_names else ()
         u = {k: sig[k] for k in b.input_names}
         u_before = copy.deepcopy(u)
-        out = b.outputs(t, xb, u)
+        out = b.outputs(t, xb, u, *extra)
         assert set(out) == set(b.output_names), b.name
         assert all(_finite(v) for v in out.values()), (b.name, out)
-        dx = np.asarray(b.derivatives(t, xb, u))
+        dx = np.asarray(b.derivatives(t, xb, u, *extra))
         assert dx.shape == (len(b.state_names),) and _finite(dx), b.name
         for k in u:                                   # blocks never mutate their inputs
             np.testing.assert_array_equal(np.asarray(u[k]), np.asarray(u_before[k]))
         if not b.feedthrough:
-            out2 = b.outputs(t, xb, {})
+            out2 = b.outputs(t, xb, {}, *extra)
             for k in out:
                 np.testing.assert_array_equal(np.asarray(out2[k]), np.asarray(out[k]))
         if b.sample_period is not None:
-            assert np.asarray(b.update(t, xb, u)).shape == xb.shape
-    dx = loop.derivatives(t, x)
+            assert np.asarray(b.update(t, xb, u, zb)).shape == zb.shape
+    dx = loop.derivatives(t, x, None, z)
     assert dx.shape == x.shape and _finite(dx)

@@ -9,11 +9,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any, Mapping, Sequence
+from typing import Sequence
 
 import numpy as np
 
-from .sim.blocks import AbstractBlock
+from .sim.kernel import Kernel, KernelBlock, njit
 
 __all__ = [
     "amplitude_profile",
@@ -23,7 +23,12 @@ __all__ = [
     "joint_amplitude_complex",
     "joint_amplitude_control_oriented",
     "OffsetInputGait",
+    "gait_outputs",
+    "offset_input_gait_outputs",
+    "schedule_value",
 ]
+
+_EMPTY = np.zeros(0)
 
 #: Named amplitude profiles g(i), i = 1..N-1.
 PROFILES = ("lateral_undulation", "eel_like", "exponential")
@@ -67,6 +72,18 @@ def joint_amplitude_control_oriented(max_link_angle: float, phase_shift: float, 
     return link_length * math.cos(phase_shift / 2.0) * math.sin(max_link_angle)
 
 
+@njit
+def schedule_value(q, t):  # pragma: no cover - compiled
+    """φ0(t) of a piecewise-constant schedule packed as ``q = [n, default, start_1, end_1, value_1, …]``:
+    ``value_j`` on ``start_j <= t < end_j`` (later segments win), ``default`` elsewhere."""
+    n = int(q[0])
+    value = q[1]
+    for j in range(n):
+        if q[2 + 3 * j] <= t < q[3 + 3 * j]:
+            value = q[4 + 3 * j]
+    return value
+
+
 @dataclass(frozen=True)
 class OffsetSchedule:
     """A piecewise-constant joint offset φ0(t).
@@ -81,12 +98,12 @@ class OffsetSchedule:
     default: float = 0.0
     segments: tuple[tuple[float, float, float], ...] = ()
 
+    def packed(self) -> np.ndarray:
+        """``[n, default, start_1, end_1, value_1, …]`` as :func:`schedule_value` reads it."""
+        return np.array([len(self.segments), self.default, *[v for seg in self.segments for v in seg]], dtype=float)
+
     def __call__(self, t: float) -> float:
-        value = self.default
-        for start, end, v in self.segments:
-            if start <= t < end:
-                value = v
-        return value
+        return float(schedule_value(self.packed(), float(t)))
 
     def values(self, t: np.ndarray) -> np.ndarray:
         t = np.asarray(t, dtype=float)
@@ -99,8 +116,35 @@ class OffsetSchedule:
         return sorted({x for s in self.segments for x in s[:2] if math.isfinite(x)})
 
 
+@njit
+def _wave(t, p, y, offset, d_offset, dd_offset):  # pragma: no cover - compiled
+    """(1.3), (2.49): ``φ_ref = α g(i) sin(ωt + (i−1)δ) + φ0`` and its two time derivatives."""
+    k = int(p[0])
+    w = p[1]
+    for i in range(k):
+        arg = w * t + p[2 + k + i]
+        sn = p[2 + i] * math.sin(arg)
+        y[i] = sn + offset
+        y[k + i] = p[2 + i] * w * math.cos(arg) + d_offset
+        y[2 * k + i] = -(w * w) * sn + dd_offset
+
+
+@njit
+def gait_outputs(t, x, z, u, p, y):  # pragma: no cover - compiled
+    """Gait (1.3) with a piecewise-constant φ0(t); ``p = [N−1, ω, α g(i) (N−1), (i−1)δ (N−1),
+    schedule (see :func:`schedule_value`)]``; outputs φ_ref, φ̇_ref, φ̈_ref."""
+    k = int(p[0])
+    _wave(t, p, y, schedule_value(p[2 + 2 * k:], t), 0.0, 0.0)
+
+
+@njit
+def offset_input_gait_outputs(t, x, z, u, p, y):  # pragma: no cover - compiled
+    """Gait (3.7) with ``u = [φ0, φ̇0, φ̈0]``; ``p`` as :func:`gait_outputs` without the schedule."""
+    _wave(t, p, y, u[0], u[1], u[2])
+
+
 @dataclass(frozen=True, eq=False)
-class SinusoidalGait(AbstractBlock):
+class SinusoidalGait(KernelBlock):
     """Joint references of the gait (1.3), ``φ_i,ref = α g(i) sin(ωt + (i−1)δ) + φ0(t)``.
 
     Outputs ``phi_ref``, ``dphi_ref``, ``ddphi_ref`` (2.49), each of N−1 values.
@@ -134,20 +178,25 @@ class SinusoidalGait(AbstractBlock):
     def __post_init__(self) -> None:
         object.__setattr__(self, "_phase", np.arange(len(self.profile)) * self.phase_shift)
         object.__setattr__(self, "_amp", self.amplitude * np.asarray(self.profile, dtype=float))
+        k = len(self.profile)
+        object.__setattr__(self, "output_shapes", {s: (k,) for s in self.output_names})
 
-    def outputs(self, t: float, x: np.ndarray, u: Mapping[str, Any]) -> dict[str, Any]:
-        arg = self.frequency * t + self._phase
-        s = self._amp * np.sin(arg)
-        w = self.frequency
-        return {"phi_ref": s + self.offset(t),
-                "dphi_ref": self._amp * w * np.cos(arg),
-                "ddphi_ref": -(w * w) * s}
+    def _wave_params(self) -> np.ndarray:
+        return np.concatenate([[len(self.profile), self.frequency], self._amp, self._phase])
+
+    def kernel(self) -> Kernel:
+        return Kernel(np.concatenate([self._wave_params(), self.offset.packed()]), gait_outputs)
 
     def references(self, t: np.ndarray) -> np.ndarray:
         """φ_ref at the times ``t``, shape (T, N−1)."""
-        t = np.asarray(t, dtype=float)
-        arg = self.frequency * t[:, None] + self._phase[None, :]
-        return self._amp[None, :] * np.sin(arg) + self.offset.values(t)[:, None]
+        k = self.compiled()
+        n = len(self.profile)
+        y = np.empty(3 * n)
+        out = np.empty((np.size(t), n))
+        for i, ti in enumerate(np.asarray(t, dtype=float).ravel()):
+            k.outputs(float(ti), _EMPTY, _EMPTY, _EMPTY, k.params, y)
+            out[i] = y[:n]
+        return out
 
     def breakpoints(self, t0: float, t1: float) -> list[float]:
         return [s for s in self.offset.switch_times() if t0 < s < t1]
@@ -163,13 +212,8 @@ class OffsetInputGait(SinusoidalGait):
     input_names = ("phi0", "dphi0", "ddphi0")
     feedthrough = True
 
-    def outputs(self, t: float, x: np.ndarray, u: Mapping[str, Any]) -> dict[str, Any]:
-        arg = self.frequency * t + self._phase
-        s = self._amp * np.sin(arg)
-        w = self.frequency
-        return {"phi_ref": s + u["phi0"],
-                "dphi_ref": self._amp * w * np.cos(arg) + u["dphi0"],
-                "ddphi_ref": -(w * w) * s + u["ddphi0"]}
+    def kernel(self) -> Kernel:
+        return Kernel(self._wave_params(), offset_input_gait_outputs)
 
     def references(self, t: np.ndarray) -> np.ndarray:
         raise NotImplementedError("OffsetInputGait references depend on the loop; read them from the Result")

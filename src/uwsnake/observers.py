@@ -1,18 +1,42 @@
-"""Ocean current observers (thesis (4.10)–(4.11))."""
+"""Ocean current observers (thesis (4.10)–(4.11)) and the known current in place of an estimate.
+
+The equations live once, in the compiled kernels of this module (signature
+``(t, x, z, u, p, y|dx)``, see :mod:`uwsnake.sim.kernel`); the blocks' Python methods call them.
+"""
 
 from __future__ import annotations
 
 import math
-from typing import Any, Mapping
 
 import numpy as np
 
-from .sim.blocks import AbstractBlock
+from .sim.kernel import Kernel, KernelBlock, njit
 
-__all__ = ["CurrentObserver"]
+__all__ = ["CurrentObserver", "KnownCurrent"]
 
 
-class CurrentObserver(AbstractBlock):
+@njit
+def current_observer_outputs(t, x, z, u, p, y):  # pragma: no cover - compiled
+    """(4.11) ``v̂_c = z + k_o p``. ``x = z`` (2), ``u = [p (2), θ_N, v_rel (2)]``, ``p = [k_o]``."""
+    k = p[0]
+    y[0] = x[0] + k * u[0]
+    y[1] = x[1] + k * u[1]
+
+
+@njit
+def current_observer_derivatives(t, x, z, u, p, dx):  # pragma: no cover - compiled
+    """(4.10) ``ż = −k_o z − k_o² p − k_o R_θN v_rel``."""
+    k = p[0]
+    th = u[2]
+    c = math.cos(th)
+    s = math.sin(th)
+    vt = u[3]
+    vn = u[4]
+    dx[0] = -k * x[0] - k * k * u[0] - k * (c * vt - s * vn)
+    dx[1] = -k * x[1] - k * k * u[1] - k * (s * vt + c * vn)
+
+
+class CurrentObserver(KernelBlock):
     """Reduced-order current observer (4.10)–(4.11) from position and relative velocity.
 
     .. math::
@@ -21,15 +45,18 @@ class CurrentObserver(AbstractBlock):
     With ``ṗ = R_θN v_rel + v_c`` (4.8) the error ``v_c − v̂_c`` obeys ``ė = −k_o e``: it decays as
     ``e^{−k_o t}`` along any trajectory.
 
-    Inputs ``position`` (m), ``theta_head`` (rad), ``v_rel`` (head-frame relative velocity (4.4)).
-    Output ``current_estimate``. State ``z`` (2). Initial state ``z0`` (as in Section 4.3.2, where
-    z(0) is given; the initial estimate is then ``z(0) + k_o p(0)``).
+    Inputs ``position`` (m), ``theta_head`` (rad), ``v_rel`` (head-frame relative velocity (4.4),
+    m/s). Output ``current_estimate`` (m/s). State ``z`` (2, m/s). Initial state ``z0`` (as in
+    Section 4.3.2, where z(0) is given; the initial estimate is then ``z(0) + k_o p(0)``).
+    Kernels :func:`current_observer_outputs`, :func:`current_observer_derivatives`,
+    ``p = [k_o]`` (1/s).
     """
 
     name = "observer"
     state_names = ("z_x", "z_y")
     input_names = ("position", "theta_head", "v_rel")
     output_names = ("current_estimate",)
+    output_shapes = {"current_estimate": (2,)}
     output_columns = {"current_estimate": ("current_estimate_x", "current_estimate_y")}
     feedthrough = True
 
@@ -42,15 +69,34 @@ class CurrentObserver(AbstractBlock):
     def initial_state(self) -> np.ndarray:
         return self.z0.copy()
 
-    def derivatives(self, t: float, x: np.ndarray, u: Mapping[str, Any]) -> np.ndarray:
-        k = self.gain
-        th = u["theta_head"]
-        c, s = math.cos(th), math.sin(th)
-        vt, vn = u["v_rel"]
-        p = u["position"]
-        return np.array([-k * x[0] - k * k * p[0] - k * (c * vt - s * vn),
-                         -k * x[1] - k * k * p[1] - k * (s * vt + c * vn)])
+    def kernel(self) -> Kernel:
+        return Kernel(params=[self.gain], outputs=current_observer_outputs,
+                      derivatives=current_observer_derivatives)
 
-    def outputs(self, t: float, x: np.ndarray, u: Mapping[str, Any]) -> dict[str, Any]:
-        p = u["position"]
-        return {"current_estimate": np.array([x[0] + self.gain * p[0], x[1] + self.gain * p[1]])}
+
+@njit
+def known_current_outputs(t, x, z, u, p, y):  # pragma: no cover - compiled
+    """``y = p = [V_x, V_y]`` (m/s)."""
+    y[0] = p[0]
+    y[1] = p[1]
+
+
+class KnownCurrent(KernelBlock):
+    """The known current in place of an estimate (``[observer] enabled = false``, as Section 4.4.5).
+
+    Block name ``observer`` (it stands where :class:`CurrentObserver` would), output
+    ``current_estimate`` = the given current (2, m/s). Kernel :func:`known_current_outputs`,
+    ``p = [V_x, V_y]``.
+    """
+
+    name = "observer"
+    output_names = ("current_estimate",)
+    output_shapes = {"current_estimate": (2,)}
+    output_columns = {"current_estimate": ("current_estimate_x", "current_estimate_y")}
+    feedthrough = False
+
+    def __init__(self, value) -> None:
+        self.value = np.asarray(value, dtype=float).reshape(2)
+
+    def kernel(self) -> Kernel:
+        return Kernel(params=self.value, outputs=known_current_outputs)

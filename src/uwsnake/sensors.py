@@ -7,20 +7,60 @@ it without touching the controllers.
 from __future__ import annotations
 
 import math
-from typing import Any, Mapping
 
-import numpy as np
+from .models.base import (PLANT_HEADER, AbstractRobotModel, plant_header, plant_heading, plant_heading_rate,
+                          plant_orientation, plant_position, plant_velocity)
+from .sim.kernel import Kernel, KernelBlock, njit
 
-from .models.base import AbstractRobotModel
-from .sim.blocks import AbstractBlock
-
-__all__ = ["IdealSensors", "SPEED_MEASUREMENTS"]
+__all__ = ["IdealSensors", "SPEED_MEASUREMENTS", "ideal_sensors_outputs"]
 
 #: How the forward speed through the water is measured.
 SPEED_MEASUREMENTS = ("v_t_rel", "relative_speed")
 
+# Parameter vector of the kernel: plant_header(model) = [kind, N, V_x, V_y], then
+# [ε (m), speed mode (index into SPEED_MEASUREMENTS)].
 
-class IdealSensors(AbstractBlock):
+
+@njit
+def ideal_sensors_outputs(t, x, z, u, p, y):  # pragma: no cover - compiled
+    """Exact measurements from ``u = plant_state`` (2N + 4 values, either model).
+
+    ``y = [θ, p̄_x, p̄_y, v, θ_N, θ̇_N, p_x, p_y, v_rel,t, v_rel,n]`` with θ = θ̄ (2.3) of the
+    complex model or θ (Def. 6) of the control-oriented one (rad); the controlled point
+    ``p̄ = p + ε [cos θ, sin θ]`` (3.2) (m); the forward speed through the water
+    ``v = [cos θ, sin θ]·(ṗ − v_c)`` (2.20) (mode 0) or ``|ṗ − v_c|`` (mode 1) (m/s); the head
+    angle and rate (rad, rad/s); the CM (m); and ``R_θNᵀ (ṗ − v_c)`` (4.4) (m/s).
+    """
+    kind = int(p[0])
+    n = int(p[1])
+    th = plant_orientation(kind, n, u)
+    c = math.cos(th)
+    s = math.sin(th)
+    px, py = plant_position(kind, n, u)
+    vx, vy = plant_velocity(kind, n, u)
+    rx = vx - p[2]
+    ry = vy - p[3]
+    eps = p[PLANT_HEADER]
+    if p[PLANT_HEADER + 1] == 0.0:
+        v = c * rx + s * ry
+    else:
+        v = math.hypot(rx, ry)
+    thn = plant_heading(kind, n, u)
+    cn = math.cos(thn)
+    sn = math.sin(thn)
+    y[0] = th
+    y[1] = px + eps * c
+    y[2] = py + eps * s
+    y[3] = v
+    y[4] = thn
+    y[5] = plant_heading_rate(kind, n, u)
+    y[6] = px
+    y[7] = py
+    y[8] = cn * rx + sn * ry
+    y[9] = -sn * rx + cn * ry
+
+
+class IdealSensors(KernelBlock):
     """Exact measurements of a robot model.
 
     Outputs
@@ -42,6 +82,9 @@ class IdealSensors(AbstractBlock):
         ``R_θNᵀ(ṗ − v_c)`` (4.4): the velocity through the water in the head frame, m/s — what
         relative velocity sensors measure.
 
+    Compiled kernel: :func:`ideal_sensors_outputs`, parameter vector
+    ``plant_header(model) + [ε, speed mode]`` (mode = index in ``SPEED_MEASUREMENTS``).
+
     Parameters
     ----------
     model : AbstractRobotModel
@@ -55,6 +98,8 @@ class IdealSensors(AbstractBlock):
     input_names = ("plant_state",)
     output_names = ("theta", "guidance_position", "speed_forward_rel", "theta_head", "theta_head_dot", "position",
                     "v_rel")
+    output_shapes = {"theta": (), "guidance_position": (2,), "speed_forward_rel": (), "theta_head": (),
+                     "theta_head_dot": (), "position": (2,), "v_rel": (2,)}
     output_columns = {"v_rel": ("v_rel_t", "v_rel_n"), "position": ("position_x", "position_y"),
                       "guidance_position": ("guidance_position_x", "guidance_position_y")}
     feedthrough = True
@@ -68,19 +113,6 @@ class IdealSensors(AbstractBlock):
         self.epsilon = float(epsilon)
         self.speed = speed
 
-    def outputs(self, t: float, x: np.ndarray, u: Mapping[str, Any]) -> dict[str, Any]:
-        x = u["plant_state"]
-        m = self.model
-        th = m.orientation(x)
-        c, s = math.cos(th), math.sin(th)
-        p = m.cm_position(x)
-        vr = m.cm_velocity(x) - m.current
-        if self.speed == "v_t_rel":
-            v = c * vr[0] + s * vr[1]
-        else:
-            v = math.hypot(vr[0], vr[1])
-        thn = m.heading(x)
-        cn, sn = math.cos(thn), math.sin(thn)
-        return {"theta": th, "guidance_position": (p[0] + self.epsilon * c, p[1] + self.epsilon * s),
-                "speed_forward_rel": v, "theta_head": thn, "theta_head_dot": m.heading_rate(x), "position": p,
-                "v_rel": np.array([cn * vr[0] + sn * vr[1], -sn * vr[0] + cn * vr[1]])}
+    def kernel(self) -> Kernel:
+        return Kernel(params=plant_header(self.model) + [self.epsilon, float(SPEED_MEASUREMENTS.index(self.speed))],
+                      outputs=ideal_sensors_outputs)

@@ -73,19 +73,19 @@ def test_smoothing_function():
 
 def test_switch_keeps_the_output_continuous_and_blends_to_the_new_mode():
     g = _guid((5.0, 0.75))
-    x = g.initial_state()
+    x, z = g.initial_state(), g.initial_discrete_state()
     u = {"position": (3.0, 0.0), "theta_head": 0.0}
-    before = g.outputs(10.0, x, u)["theta_ref"]
-    x2 = g.update(10.0, x, u)
+    before = g.outputs(10.0, x, u, z)["theta_ref"]
+    x2 = g.update(10.0, x, u, z)
     assert x2[0] == MODE_AVOID and x2[2] == 10.0 and x2[4] == 1
     assert x2[3] == pytest.approx(before)
-    after = g.outputs(10.0, x2, u)["theta_ref"]
+    after = g.outputs(10.0, x, u, x2)["theta_ref"]
     target, _ = g.references((3.0, 0.0), MODE_AVOID, 0)
     f = smoothing(10.0, 10.0)
     assert after == pytest.approx(target + (1 - f) * (before - target))
-    late = g.outputs(40.0, x2, u)["theta_ref"]
+    late = g.outputs(40.0, x, u, x2)["theta_ref"]
     assert late == pytest.approx(target, abs=1e-9)
-    assert g.update(10.1, x2, u) is x2                                         # no switch: state unchanged
+    assert np.array_equal(g.update(10.1, x, u, x2), x2)                      # no switch: state unchanged
 
 
 def test_layout_checks_name_the_obstacles():

@@ -1,34 +1,65 @@
 """GENERATED FILE — do not edit. Produced by ``.venv/bin/python derivations/chapter5_adaptive.py``
 (sympy 1.14.0) from the control-oriented model (2.33); see derivations/README.md.
 
-Symbols: the parameter tuple ``P`` holds, in order, ``c_t, c_n, c_p, m, N, lambda_1, lambda_2, s_a, s_b, q_aa, q_ab, q_ae, q_ba, q_bb, q_be, q_ea, q_eb, q_ee, k_l1, k_l2, gamma_l, k_p0, k_p1, k_p2, k_p3``
+Compiled kernels: every function is a module-level ``@njit`` function (:func:`uwsnake.sim.kernel.njit`)
+on floats and flat float64 arrays, callable from other kernels and from Python; the block kernels
+of :mod:`uwsnake.control.adaptive` call them. Results are returned as tuples of floats (the joint
+law fills the arrays it is given).
+
+Symbols: the parameter vector ``P`` (a flat float64 array, or a tuple) holds, in order,
+``c_t, c_n, c_p, m, N, lambda_1, lambda_2, s_a, s_b, q_aa, q_ab, q_ae, q_ba, q_bb, q_be, q_ea, q_eb, q_ee, k_l1, k_l2, gamma_l, k_p0, k_p1, k_p2, k_p3``
 (model (2.33)/(2.32), the gait invariants s_a = ēᵀa, s_b = ēᵀb, q_xy = xᵀ A D̄ y of
 Φ(λ) = a cos λ + b sin λ, and the gains of Table 5.1). ``G0, G1, G2`` are g2(φ0), g2'(φ0), g2''(φ0).
 Angles in rad, lengths in m, velocities in m/s.
 """
 
-from math import cos, sin, tanh, cosh
+from math import cos, cosh, sin, tanh
 
 import numpy as np
 
-__all__ = ["PARAMS", "g2_tanh", "reduced_dynamics", "velocity_law", "velocity_zeta_dot", "orientation_law",
-           "lyapunov_velocity", "joint_law", "lyapunov_joint"]
+from ..sim.kernel import njit
 
-#: Order of the parameter tuple ``P``.
+__all__ = ["PARAMS", "g2_tanh", "reduced_dynamics", "velocity_law", "x_lambda", "velocity_zeta_dot",
+           "orientation_law", "lyapunov_velocity", "joint_law", "lyapunov_joint"]
+
+#: Order of the parameter vector ``P``.
 PARAMS = ('c_t', 'c_n', 'c_p', 'm', 'N', 'lambda_1', 'lambda_2', 's_a', 's_b', 'q_aa', 'q_ab', 'q_ae', 'q_ba', 'q_bb', 'q_be', 'q_ea', 'q_eb', 'q_ee', 'k_l1', 'k_l2', 'gamma_l', 'k_p0', 'k_p1', 'k_p2', 'k_p3')
 
 
-def g2_tanh(phi0, phi0_max):
-    """g2 = φ0,max tanh(φ0/φ0,max) of Section 5.4.1 and its first two derivatives."""
+@njit
+def g2_tanh(phi0, phi0_max):  # pragma: no cover - compiled
+    """g2 = φ0,max tanh(φ0/φ0,max) of Section 5.4.1 and its first two derivatives.
+
+    ``phi0``, ``phi0_max`` in m; returns ``(g2 (m), g2' (1), g2'' (1/m))``; g2' = g2'' = 0 beyond
+    |φ0| = 350 φ0,max (where 1/cosh² underflows).
+    """
     x = phi0 / phi0_max
     t = tanh(x)
     d = 1.0 / cosh(x) ** 2 if abs(x) < 350.0 else 0.0
     return (phi0_max * t, d, -2.0 * t * d / phi0_max)
 
 
-def reduced_dynamics(lam, lam_dot, phi0, phi0_dot, theta, v_theta, v_t, v_n, vc_x, vc_y, G0, G1, G2, P):
+@njit
+def reduced_dynamics(lam, lam_dot, phi0, phi0_dot, theta, v_theta, v_t, v_n, vc_x, vc_y, G0, G1, G2, P):  # pragma: no cover - compiled
     """(v̇_t, v̇_n, v̇_θ) of (2.33g, h, f) on Γ3 (5.3), with the true current (for checks)."""
-    (c_t, c_n, c_p, m, N, lambda_1, lambda_2, s_a, s_b, q_aa, q_ab, q_ae, q_ba, q_bb, q_be, q_ea, q_eb, q_ee, k_l1, k_l2, gamma_l, k_p0, k_p1, k_p2, k_p3) = P
+    c_t = P[0]
+    c_n = P[1]
+    c_p = P[2]
+    m = P[3]
+    N = P[4]
+    lambda_1 = P[5]
+    lambda_2 = P[6]
+    s_a = P[7]
+    s_b = P[8]
+    q_aa = P[9]
+    q_ab = P[10]
+    q_ae = P[11]
+    q_ba = P[12]
+    q_bb = P[13]
+    q_be = P[14]
+    q_ea = P[15]
+    q_eb = P[16]
+    q_ee = P[17]
     t0 = 1/m
     t1 = cos(theta)
     t2 = sin(theta)
@@ -50,11 +81,30 @@ def reduced_dynamics(lam, lam_dot, phi0, phi0_dot, theta, v_theta, v_t, v_n, vc_
     return (dv_t, dv_n, dv_theta,)
 
 
-def velocity_law(lam, lam_dot, phi0, phi0_dot, theta, v_theta, v_t, v_n, est_x, est_y, v_ref, G0, G1, G2, P):
+@njit
+def velocity_law(lam, lam_dot, phi0, phi0_dot, theta, v_theta, v_t, v_n, est_x, est_y, v_ref, G0, G1, G2, P):  # pragma: no cover - compiled
     """Adaptive velocity controller (5.8), (5.13), (5.14), (5.17).
 
     Returns z1, z2, ζ, X_n, X_λ, β_λ,1 (2), β_λ,2 (2), θ̂̇_λ (2), u_λ0 and b with u_λ = u_λ0 + b u_φ."""
-    (c_t, c_n, c_p, m, N, lambda_1, lambda_2, s_a, s_b, q_aa, q_ab, q_ae, q_ba, q_bb, q_be, q_ea, q_eb, q_ee, k_l1, k_l2, gamma_l, k_p0, k_p1, k_p2, k_p3) = P
+    c_t = P[0]
+    c_n = P[1]
+    c_p = P[2]
+    m = P[3]
+    N = P[4]
+    s_a = P[7]
+    s_b = P[8]
+    q_aa = P[9]
+    q_ab = P[10]
+    q_ae = P[11]
+    q_ba = P[12]
+    q_bb = P[13]
+    q_be = P[14]
+    q_ea = P[15]
+    q_eb = P[16]
+    q_ee = P[17]
+    k_l1 = P[18]
+    k_l2 = P[19]
+    gamma_l = P[20]
     t0 = -v_t
     t1 = t0 + v_ref
     t2 = 1/c_p
@@ -162,10 +212,48 @@ def velocity_law(lam, lam_dot, phi0, phi0_dot, theta, v_theta, v_t, v_n, est_x, 
     return (z1, z2, zeta, X_n, X_lambda, beta1_x, beta1_y, beta2_x, beta2_y, est_dot_x, est_dot_y, u_lambda0, u_lambda_b,)
 
 
-def velocity_zeta_dot(lam, lam_dot, phi0, phi0_dot, theta, v_theta, v_t, v_n, est_x, est_y, v_ref, vc_x, vc_y, u_phi, est_dot_x, est_dot_y, G0, G1, G2, P):
+@njit
+def x_lambda(lam, G0, P):  # pragma: no cover - compiled
+    """X_λ(λ, φ0) after (5.7), the coefficient of −λ̇ in v̇_t on Γ3, which (5.8a) divides by.
+
+    ``lam`` in rad, ``G0`` = g2(φ0) in m; X_λ in m/(s·rad) (v̇_t in m/s² per rad/s of λ̇)."""
+    c_p = P[2]
+    m = P[3]
+    N = P[4]
+    q_aa = P[9]
+    q_ab = P[10]
+    q_ba = P[12]
+    q_bb = P[13]
+    q_ea = P[15]
+    q_eb = P[16]
+    t0 = sin(lam)
+    t1 = cos(lam)
+    t2 = t0*t1
+    X_lambda = -c_p*(G0*q_ea*t0 - G0*q_eb*t1 + q_aa*t2 - q_ab*t1**2 + q_ba*t0**2 - q_bb*t2)/(N*m)
+    return (X_lambda,)
+
+
+@njit
+def velocity_zeta_dot(lam, lam_dot, phi0, phi0_dot, theta, v_theta, v_t, v_n, est_x, est_y, v_ref, vc_x, vc_y, u_phi, est_dot_x, est_dot_y, G0, G1, G2, P):  # pragma: no cover - compiled
     """ζ of (5.8) and its time derivative ζ̇ (5.11)–(5.12) along the reduced dynamics with the true
     current, and X_λ with Ẋ_λ (for finite-difference checks)."""
-    (c_t, c_n, c_p, m, N, lambda_1, lambda_2, s_a, s_b, q_aa, q_ab, q_ae, q_ba, q_bb, q_be, q_ea, q_eb, q_ee, k_l1, k_l2, gamma_l, k_p0, k_p1, k_p2, k_p3) = P
+    c_t = P[0]
+    c_n = P[1]
+    c_p = P[2]
+    m = P[3]
+    N = P[4]
+    s_a = P[7]
+    s_b = P[8]
+    q_aa = P[9]
+    q_ab = P[10]
+    q_ae = P[11]
+    q_ba = P[12]
+    q_bb = P[13]
+    q_be = P[14]
+    q_ea = P[15]
+    q_eb = P[16]
+    q_ee = P[17]
+    k_l1 = P[18]
     t0 = 1/c_p
     t1 = N*t0
     t2 = sin(lam)
@@ -244,13 +332,22 @@ def velocity_zeta_dot(lam, lam_dot, phi0, phi0_dot, theta, v_theta, v_t, v_n, es
     return (zeta, zeta_dot, X_lambda, dX_lambda,)
 
 
-def orientation_law(lam, lam_dot, phi0, phi0_dot, theta, v_theta, est_x, est_y, v_ref, theta_err, u_lambda0, u_lambda_b, G0, G1, G2, P):
+@njit
+def orientation_law(lam, lam_dot, phi0, phi0_dot, theta, v_theta, est_x, est_y, v_ref, theta_err, u_lambda0, u_lambda_b, G0, G1, G2, P):  # pragma: no cover - compiled
     """Orientation controller (5.20)–(5.24) with the current estimate θ̂_λ (Assumption 10).
 
     Returns θ̈, θ⁽³⁾ (from the model, with the estimate), θ⁽⁴⁾ at u = 0, the coefficients ψ1 g2' of u_φ
     and ψ3 of λ̈ in (5.21), ν (pole placement), u_φ of (5.24) (ψ3 λ̈ uncompensated) and u_φ with
     ψ3 λ̈ compensated through u_λ = u_λ0 + b u_φ."""
-    (c_t, c_n, c_p, m, N, lambda_1, lambda_2, s_a, s_b, q_aa, q_ab, q_ae, q_ba, q_bb, q_be, q_ea, q_eb, q_ee, k_l1, k_l2, gamma_l, k_p0, k_p1, k_p2, k_p3) = P
+    N = P[4]
+    lambda_1 = P[5]
+    lambda_2 = P[6]
+    s_a = P[7]
+    s_b = P[8]
+    k_p0 = P[21]
+    k_p1 = P[22]
+    k_p2 = P[23]
+    k_p3 = P[24]
     t0 = lambda_1*v_theta
     t1 = cos(theta)
     t2 = sin(theta)
@@ -297,10 +394,15 @@ def orientation_law(lam, lam_dot, phi0, phi0_dot, theta, v_theta, est_x, est_y, 
     return (theta_dd, theta_ddd, theta4_0, theta4_uphi, psi3, nu, u_phi_thesis, u_phi_compensated,)
 
 
-def lyapunov_velocity(z1, z2, err_x, err_y, P):
+@njit
+def lyapunov_velocity(z1, z2, err_x, err_y, P):  # pragma: no cover - compiled
     """V2 = z1²/2 + z2²/2 + |θ̃_λ|²/(2γ_λ) of Section 5.2.2 and its derivative (5.18) along the closed loop
     (θ̃_λ = v_c − θ̂_λ)."""
-    (c_t, c_n, c_p, m, N, lambda_1, lambda_2, s_a, s_b, q_aa, q_ab, q_ae, q_ba, q_bb, q_be, q_ea, q_eb, q_ee, k_l1, k_l2, gamma_l, k_p0, k_p1, k_p2, k_p3) = P
+    c_t = P[0]
+    m = P[3]
+    k_l1 = P[18]
+    k_l2 = P[19]
+    gamma_l = P[20]
     t0 = z1**2
     t1 = z2**2
     V2 = (1/2)*t0 + (1/2)*t1 + (1/2)*(err_x**2 + err_y**2)/gamma_l
@@ -308,27 +410,55 @@ def lyapunov_velocity(z1, z2, err_x, err_y, P):
     return (V2, dV2,)
 
 
+@njit
 def joint_law(phi, v_phi, theta, v_t, phi_ref, dphi_ref, ddphi_ref, est_x, est_y, k_1, k_2, gamma, c_n, c_p, m,
-              ADT, DDT_inv):
+              ADT, DDT_inv, u, e1, xi2, X_t):  # pragma: no cover - compiled
     """Adaptive joint controller (5.2) (errata: X_t = (c_p/m) A Dᵀ φ, βᵀ = X_t [cos θ, sin θ]).
 
     u = m (D Dᵀ)⁻¹ [(c_n/m) v_φ − X_t v_t + βᵀ θ̂ + φ̈_ref − (k1 + k2) φ̃̇ − (1 + k1 k2) φ̃],
-    θ̂̇ = −γ β ξ2 with ξ1 = φ̃, ξ2 = φ̃̇ + k1 φ̃. Returns (u, est_dot_x, est_dot_y, xi1, xi2).
+    θ̂̇ = −γ β ξ2 with ξ1 = φ̃, ξ2 = φ̃̇ + k1 φ̃.
+
+    ``phi``, ``v_phi`` (m, m/s), ``phi_ref``, ``dphi_ref``, ``ddphi_ref``: K = N − 1 values each;
+    ``theta`` (rad), ``v_t`` (m/s), ``est_x``, ``est_y`` = θ̂ (m/s); ``ADT`` = A Dᵀ and
+    ``DDT_inv`` = (D Dᵀ)⁻¹ as flat row-major K×K arrays. Fills ``u`` (joint forces, N), ``e1`` = ξ1 = φ̃ (m),
+    ``xi2`` = ξ2 (m/s) and ``X_t`` (1/s), K values each; returns ``(est_dot_x, est_dot_y)`` = θ̂̇.
     """
-    e1 = phi - phi_ref
-    e2 = v_phi - dphi_ref
-    X_t = (c_p / m) * (ADT @ phi)
-    c, s = cos(theta), sin(theta)
-    xi2 = e2 + k_1 * e1
-    beta_est = X_t * (c * est_x + s * est_y)
-    rhs = (c_n / m) * v_phi - X_t * v_t + beta_est + ddphi_ref - (k_1 + k_2) * e2 - (1.0 + k_1 * k_2) * e1
-    u = m * (DDT_inv @ rhs)
-    w = float(X_t @ xi2)
-    return (u, -gamma * c * w, -gamma * s * w, e1, xi2)
+    k = phi.shape[0]
+    cm = c_p / m
+    c = cos(theta)
+    s = sin(theta)
+    w_est = c * est_x + s * est_y
+    rhs = np.empty(k)
+    for i in range(k):
+        acc = 0.0
+        for j in range(k):
+            acc += ADT[i * k + j] * phi[j]
+        X_t[i] = cm * acc
+    w = 0.0
+    for i in range(k):
+        e1[i] = phi[i] - phi_ref[i]
+        e2 = v_phi[i] - dphi_ref[i]
+        xi2[i] = e2 + k_1 * e1[i]
+        rhs[i] = ((c_n / m) * v_phi[i] - X_t[i] * v_t + X_t[i] * w_est + ddphi_ref[i] - (k_1 + k_2) * e2
+                  - (1.0 + k_1 * k_2) * e1[i])
+        w += X_t[i] * xi2[i]
+    for i in range(k):
+        acc = 0.0
+        for j in range(k):
+            acc += DDT_inv[i * k + j] * rhs[j]
+        u[i] = m * acc
+    return (-gamma * c * w, -gamma * s * w)
 
 
-def lyapunov_joint(xi1, xi2, err_x, err_y, k_1, k_2, gamma):
-    """V of (5.5), ξ1ᵀξ1/2 + ξ2ᵀξ2/2 + |θ̃|²/(2γ), and V̇ = −k1 ξ1ᵀξ1 − k2 ξ2ᵀξ2 along the closed loop."""
-    a = float(xi1 @ xi1)
-    b = float(xi2 @ xi2)
+@njit
+def lyapunov_joint(xi1, xi2, err_x, err_y, k_1, k_2, gamma):  # pragma: no cover - compiled
+    """V of (5.5), ξ1ᵀξ1/2 + ξ2ᵀξ2/2 + |θ̃|²/(2γ), and V̇ = −k1 ξ1ᵀξ1 − k2 ξ2ᵀξ2 along the closed loop.
+
+    ``xi1``, ``xi2``: K = N − 1 values each; ``err_x``, ``err_y`` = θ̃ = v_c − θ̂ (m/s).
+    """
+    a = 0.0
+    b = 0.0
+    for i in range(xi1.shape[0]):
+        a += xi1[i] * xi1[i]
+        b += xi2[i] * xi2[i]
     return (0.5 * a + 0.5 * b + (err_x * err_x + err_y * err_y) / (2.0 * gamma), -k_1 * a - k_2 * b)

@@ -3,22 +3,45 @@
 from __future__ import annotations
 
 import math
-from typing import Any, Mapping
-
 import numpy as np
 
-from ..sim.blocks import AbstractBlock
+from ..sim.kernel import Kernel, KernelBlock, njit
 
-__all__ = ["ThirdOrderReferenceFilter", "SaturatedLowPass"]
+__all__ = ["ThirdOrderReferenceFilter", "SaturatedLowPass", "third_order_filter_outputs",
+           "third_order_filter_derivatives", "saturated_low_pass_outputs", "saturated_low_pass_derivatives"]
 
 
-class ThirdOrderReferenceFilter(AbstractBlock):
+# ============================================================================ (3.13)
+# Parameter vector: [ω_f³, (2ζ_f + 1) ω_f², (2ζ_f + 1) ω_f] (s⁻³, s⁻², s⁻¹).
+
+@njit
+def third_order_filter_outputs(t, x, z, u, p, y):  # pragma: no cover - compiled
+    """The filter states are its outputs: ``y = [x, ẋ, ẍ]`` (no feedthrough of r)."""
+    y[0] = x[0]
+    y[1] = x[1]
+    y[2] = x[2]
+
+
+@njit
+def third_order_filter_derivatives(t, x, z, u, p, dx):  # pragma: no cover - compiled
+    """(3.13) in state form, ``x = [x, ẋ, ẍ]``, ``u = [r]``:
+    ``d/dt [x, ẋ, ẍ] = [ẋ, ẍ, ω_f³ (r − x) − (2ζ_f + 1) ω_f² ẋ − (2ζ_f + 1) ω_f ẍ]``."""
+    dx[0] = x[1]
+    dx[1] = x[2]
+    dx[2] = p[0] * (u[0] - x[0]) - p[1] * x[1] - p[2] * x[2]
+
+
+class ThirdOrderReferenceFilter(KernelBlock):
     """Third-order low-pass reference model (3.13) that supplies a smooth signal and two derivatives.
 
     .. math::
         \\dddot x = −ω_f³ x − (2ζ_f + 1) ω_f² \\dot x − (2ζ_f + 1) ω_f \\ddot x + ω_f³ r
 
-    i.e. the cascade of a first-order and a second-order filter, ``x → r`` with unit gain.
+    i.e. the cascade of a first-order and a second-order filter, ``x → r`` with unit gain;
+    its transfer function is ``ω_f³ / ((s + ω_f)(s² + 2ζ_f ω_f s + ω_f²))``.
+
+    Compiled kernels: :func:`third_order_filter_outputs`, :func:`third_order_filter_derivatives`,
+    parameter vector ``[ω_f³, (2ζ_f + 1) ω_f², (2ζ_f + 1) ω_f]``.
 
     Parameters
     ----------
@@ -48,30 +71,58 @@ class ThirdOrderReferenceFilter(AbstractBlock):
         self.state_names = (name, f"{name}_dot", f"{name}_ddot")     # x, ẋ, ẍ, named after the filter
         self.input_names = (input,)
         self.output_names = tuple(outputs)
+        if len(self.output_names) != 3:
+            raise ValueError(f"{name}.outputs = {outputs!r}: must name x, its rate and its second derivative")
+        self.output_shapes = {s: () for s in self.output_names}
         w, z = float(omega), float(zeta)
         self.omega, self.zeta = w, z
-        self._a = np.array([w ** 3, (2 * z + 1) * w ** 2, (2 * z + 1) * w])
         self.x0 = float(x0)
 
     def initial_state(self) -> np.ndarray:
         return np.array([self.x0, 0.0, 0.0])
 
-    def derivatives(self, t: float, x: np.ndarray, u: Mapping[str, Any]) -> np.ndarray:
-        r = u[self.input_names[0]]
-        a = self._a
-        return np.array([x[1], x[2], a[0] * (r - x[0]) - a[1] * x[1] - a[2] * x[2]])
-
-    def outputs(self, t: float, x: np.ndarray, u: Mapping[str, Any]) -> dict[str, Any]:
-        o = self.output_names
-        return {o[0]: x[0], o[1]: x[1], o[2]: x[2]}
+    def kernel(self) -> Kernel:
+        w, z = self.omega, self.zeta
+        return Kernel(params=[w ** 3, (2 * z + 1) * w ** 2, (2 * z + 1) * w],
+                      outputs=third_order_filter_outputs, derivatives=third_order_filter_derivatives)
 
 
-class SaturatedLowPass(AbstractBlock):
+# ============================================================================ Section 3.6.2
+# Parameter vector: [limit (input units), τ (s)].
+
+@njit
+def _saturated_rate(x0, r, limit, tau):  # pragma: no cover - compiled
+    """``(sat(r) − x)/τ`` with ``sat(r) = min(max(r, −limit), limit)`` (NaN passes through)."""
+    if -limit > r:
+        r = -limit
+    if limit < r:
+        r = limit
+    return (r - x0) / tau
+
+
+@njit
+def saturated_low_pass_outputs(t, x, z, u, p, y):  # pragma: no cover - compiled
+    """``y = [x, ẋ, 0]`` with ẋ the filter rate (this output reads the input: feedthrough)."""
+    y[0] = x[0]
+    y[1] = _saturated_rate(x[0], u[0], p[0], p[1])
+    y[2] = 0.0
+
+
+@njit
+def saturated_low_pass_derivatives(t, x, z, u, p, dx):  # pragma: no cover - compiled
+    """``ẋ = (sat(r) − x)/τ``, ``u = [r]``."""
+    dx[0] = _saturated_rate(x[0], u[0], p[0], p[1])
+
+
+class SaturatedLowPass(KernelBlock):
     """Saturation followed by a first-order low-pass filter, as used for φ0 in Section 3.6.2.
 
     ``ẋ = (sat(r) − x)/τ`` with ``τ = 1/(2π f_c)``; outputs x, ẋ and ẍ = 0 (the second derivative
     would need the derivative of the command; the references then carry only x and ẋ, which is
     what a position-servoed joint sees as well).
+
+    Compiled kernels: :func:`saturated_low_pass_outputs`, :func:`saturated_low_pass_derivatives`,
+    parameter vector ``[limit, τ]`` (``limit = inf`` for no saturation).
 
     Parameters
     ----------
@@ -93,6 +144,9 @@ class SaturatedLowPass(AbstractBlock):
         self.state_names = (name,)
         self.input_names = (input,)
         self.output_names = tuple(outputs)
+        if len(self.output_names) != 3:
+            raise ValueError(f"{name}.outputs = {outputs!r}: must name x, its rate and its second derivative")
+        self.output_shapes = {s: () for s in self.output_names}
         self.limit = float(limit)
         self.tau = 1.0 / (2.0 * math.pi * cutoff_hz)
         self.x0 = float(x0)
@@ -100,13 +154,6 @@ class SaturatedLowPass(AbstractBlock):
     def initial_state(self) -> np.ndarray:
         return np.array([self.x0])
 
-    def _rate(self, x, u) -> float:
-        r = min(max(u[self.input_names[0]], -self.limit), self.limit)
-        return (r - x[0]) / self.tau
-
-    def derivatives(self, t: float, x: np.ndarray, u: Mapping[str, Any]) -> np.ndarray:
-        return np.array([self._rate(x, u)])
-
-    def outputs(self, t: float, x: np.ndarray, u: Mapping[str, Any]) -> dict[str, Any]:
-        o = self.output_names
-        return {o[0]: x[0], o[1]: self._rate(x, u), o[2]: 0.0}
+    def kernel(self) -> Kernel:
+        return Kernel(params=[self.limit, self.tau], outputs=saturated_low_pass_outputs,
+                      derivatives=saturated_low_pass_derivatives)

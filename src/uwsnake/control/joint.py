@@ -2,15 +2,16 @@
 
 from __future__ import annotations
 
-from typing import Any, Mapping
 
 import numpy as np
 
-from ..models.complex import ComplexModel
-from ..models.control_oriented import ControlOrientedModel
-from ..sim.blocks import AbstractBlock
+from ..models.base import KIND_COMPLEX, PLANT_HEADER
+from ..models.complex import ComplexModel, complex_dynamics_terms
+from ..models.control_oriented import ControlOrientedModel, control_oriented_matrix, relative_velocity_k
+from ..sim.kernel import Kernel, KernelBlock, njit
 
-__all__ = ["JointGains", "FeedbackLinearizingJointController", "joint_controller_for"]
+__all__ = ["JointGains", "FeedbackLinearizingJointController", "joint_controller_for",
+           "feedback_linearizing_outputs", "joint_pd_new_input"]
 
 
 class JointGains:
@@ -29,7 +30,101 @@ class JointGains:
         return f"JointGains(kp={self.kp}, kd={self.kd})"
 
 
-class FeedbackLinearizingJointController(AbstractBlock):
+@njit
+def joint_pd_new_input(kp, kd, x, n, kind, phi_ref, dphi_ref, ddphi_ref, ubar):  # pragma: no cover - compiled
+    """ū of (2.47) into ``ubar``: ``φ̈_ref − k_d (φ̇ − φ̇_ref) − k_p (φ − φ_ref)``."""
+    k = n - 1
+    for i in range(k):
+        if kind == KIND_COMPLEX:
+            phi = x[i + 1] - x[i]
+            dphi = x[n + 3 + i] - x[n + 2 + i]
+        else:
+            phi = x[i]
+            dphi = x[k + 3 + i]
+        ubar[i] = ddphi_ref[i] - kd * (dphi - dphi_ref[i]) - kp * (phi - phi_ref[i])
+
+
+@njit
+def feedback_linearizing_outputs(t, x, z, u, p, y):  # pragma: no cover - compiled
+    """Joint torques/forces ``u`` of (2.46) (complex) or (2.45) (control-oriented) with ū of (2.47).
+
+    Inputs ``[plant_state (2N+4), φ_ref, φ̇_ref, φ̈_ref (N−1 each)]``; ``p = [k_p, k_d, model
+    parameters]`` (the model's own parameter vector, so the controller acts on the model it was
+    built for).
+
+    Complex model: (2.46) is ``u = (D M⁻¹ Dᵀ)⁻¹ (D M⁻¹ F + ū)`` with ``M θ̈ = F − Dᵀu`` (2.18a). It
+    makes ``D θ̈ = −ū`` (φ̈ = ū, φ = −Dθ) while ``eᵀ M θ̈ = eᵀ F`` (``D e = 0``), which fixes
+    ``θ̈* = −D̄ū + e α``, ``α = (eᵀF + (M e)ᵀ D̄ ū)/(eᵀ M e)``. The torques are then the unique
+    solution of ``Dᵀ u = F − M θ̈*`` (its right-hand side is orthogonal to e by construction):
+    ``u = (D Dᵀ)⁻¹ D (F − M θ̈*)`` — the same u as (2.46), computed without inverting M.
+    """
+    kp = p[0]
+    kd = p[1]
+    mp = p[2:]
+    kind = int(mp[0])
+    n = int(mp[1])
+    k = n - 1
+    xp = u[:2 * n + 4]
+    r = 2 * n + 4
+    ubar = np.empty(k)
+    joint_pd_new_input(kp, kd, xp, n, kind, u[r:r + k], u[r + k:r + 2 * k], u[r + 2 * k:r + 3 * k], ubar)
+    if kind == KIND_COMPLEX:
+        M = np.empty((n, n))
+        F = np.empty(n)
+        fx = np.empty(n)
+        fy = np.empty(n)
+        complex_dynamics_terms(xp, mp, M, F, fx, fy)
+        a = PLANT_HEADER + 10 + 2 * n * n          # D̄ = Dᵀ(DDᵀ)⁻¹ (N×(N−1)), then (DDᵀ)⁻¹ in the model vector
+        Dbar = mp[a:a + n * k].reshape((n, k))
+        DDT_inv = mp[a + n * k:a + n * k + k * k].reshape((k, k))
+        w = np.empty(n)
+        for i in range(n):
+            acc = 0.0
+            for j in range(k):
+                acc -= Dbar[i, j] * ubar[j]
+            w[i] = acc                               # −D̄ū
+        num = 0.0
+        den = 0.0
+        for i in range(n):
+            me = 0.0
+            for j in range(n):
+                me += M[i, j]
+            num += F[i] - me * w[i]                  # eᵀF + (Me)ᵀ D̄ū
+            den += me
+        alpha = num / den
+        res = np.empty(n)
+        for i in range(n):
+            acc = F[i]
+            for j in range(n):
+                acc -= M[i, j] * (w[j] + alpha)
+            res[i] = acc                             # F − M θ̈*
+        for i in range(k):
+            acc = 0.0
+            for j in range(k):
+                acc += DDT_inv[i, j] * (res[j] - res[j + 1])
+            y[i] = acc
+        return
+    # (2.45): u = (D Dᵀ)⁻¹ [m ū + c_n φ̇ − c_p v_t,rel A Dᵀ φ]
+    m = mp[4]
+    c_n = mp[6]
+    c_p = mp[7]
+    ADT = control_oriented_matrix(mp, 0)
+    DDT_inv = control_oriented_matrix(mp, 3)
+    vt_rel, _ = relative_velocity_k(xp[k], xp[2 * k + 4], xp[2 * k + 5], mp[2], mp[3])
+    rhs = np.empty(k)
+    for i in range(k):
+        acc = 0.0
+        for j in range(k):
+            acc += ADT[i, j] * xp[j]
+        rhs[i] = m * ubar[i] + c_n * xp[k + 3 + i] - c_p * vt_rel * acc
+    for i in range(k):
+        acc = 0.0
+        for j in range(k):
+            acc += DDT_inv[i, j] * rhs[j]
+        y[i] = acc
+
+
+class FeedbackLinearizingJointController(KernelBlock):
     """Joint controller that makes ``φ̈ = ū`` and tracks the gait with (2.47).
 
     With it the joint errors ``φ̃ = φ − φ_ref`` obey ``φ̃̈ + k_d φ̃̇ + k_p φ̃ = 0`` (exponentially
@@ -37,7 +132,8 @@ class FeedbackLinearizingJointController(AbstractBlock):
 
     * Control-oriented model, (2.45): ``u = (D Dᵀ)⁻¹ [m ū + c_n φ̇ − c_p v_t,rel A Dᵀ φ]``.
     * Complex model, (2.46): ``u = (D M⁻¹ Dᵀ)⁻¹ (D M⁻¹ F + ū)`` where ``M θ̈ = F − Dᵀu`` is (2.18a);
-      expanding F gives exactly the printed (2.46).
+      expanding F gives exactly the printed (2.46). The kernel computes it without inverting M
+      (see :func:`feedback_linearizing_outputs`).
 
     Inputs ``plant_state``, ``phi_ref``, ``dphi_ref``, ``ddphi_ref``; output ``u``.
     """
@@ -52,28 +148,13 @@ class FeedbackLinearizingJointController(AbstractBlock):
             raise TypeError(f"no feedback-linearising controller for {type(model).__name__}")
         self.model = model
         self.gains = gains
+        self.output_shapes = {"u": (model.n - 1,)}
 
-    def new_input(self, x: np.ndarray, u: Mapping[str, Any]) -> np.ndarray:
-        """ū of (2.47) for plant state ``x``."""
-        phi, dphi = self.model.joint_coordinates(x)
-        g = self.gains
-        return u["ddphi_ref"] - g.kd * (dphi - u["dphi_ref"]) - g.kp * (phi - u["phi_ref"])
-
-    def outputs(self, t: float, x: np.ndarray, u: Mapping[str, Any]) -> dict[str, Any]:
-        x = u["plant_state"]
-        ubar = self.new_input(x, u)
-        model = self.model
-        mats = model.mats
-        if isinstance(model, ComplexModel):                       # (2.46)
-            M, F, _, _ = model.dynamics_terms(x)
-            sol = np.linalg.solve(M, np.column_stack([F, mats.D.T]))
-            Minv_F, Minv_DT = sol[:, 0], sol[:, 1:]
-            return {"u": np.linalg.solve(mats.D @ Minv_DT, mats.D @ Minv_F + ubar)}
-        p = model.params                                          # (2.45)
-        phi, theta, _, v_phi, _, v_t, v_n = model.split(x)
-        vt_rel, _ = model.relative_velocity(theta, v_t, v_n)
-        rhs = p.link_mass * ubar + p.c_n * v_phi - p.c_p * vt_rel * (mats.ADT @ phi)
-        return {"u": mats.DDT_inv @ rhs}
+    def kernel(self) -> Kernel:
+        mp = self.model.kernel().params
+        if isinstance(self.model, ComplexModel):      # append D̄ and (D Dᵀ)⁻¹ for (2.46)
+            mp = np.concatenate([mp, self.model.mats.D_bar.ravel(), self.model.mats.DDT_inv.ravel()])
+        return Kernel(np.concatenate([[self.gains.kp, self.gains.kd], mp]), feedback_linearizing_outputs)
 
 
 def joint_controller_for(model, gains: JointGains = JointGains()) -> FeedbackLinearizingJointController:

@@ -3,16 +3,48 @@
 from __future__ import annotations
 
 import math
-from typing import Any, Mapping, Sequence
+from typing import Sequence
 
 import numpy as np
 
-from ..sim.blocks import AbstractBlock
+from ..sim.kernel import Kernel, KernelBlock, njit
 
-__all__ = ["ModelBasedOrientationController"]
+__all__ = ["ModelBasedOrientationController", "orientation_control_outputs"]
+
+# Parameter vector of the kernel:
+#   [k_θ, λ_1, λ_2, ω (rad/s), start_time (s), min_speed (m/s), speed_scale, M,
+#    α g(1..M) (M values, joint units), (i−1) δ for i = 1..M (M values, rad)]      with M = N − 1.
+_P_HEADER = 8
 
 
-class ModelBasedOrientationController(AbstractBlock):
+@njit
+def orientation_control_outputs(t, x, z, u, p, y):  # pragma: no cover - compiled
+    """(3.11): ``y = [φ0]`` from ``u = [θ, v_t,rel, θ_ref, θ̇_ref, θ̈_ref]`` (rad, m/s, rad, rad/s, rad/s²):
+
+    ``φ0 = (θ̈_ref + λ_1 θ̇_ref − k_θ (θ − θ_ref)) / (λ_2 v) − (1/M) Σ_i α g(i) sin(ωt + (i−1)δ)``
+
+    with ``v = max(v_t,rel, min_speed) · speed_scale`` (Remark 3.4: the division is guarded) and
+    ``φ0 = 0`` for ``t < start_time``. Joint units: m on the control-oriented model, rad on the
+    complex one.
+    """
+    if t < p[4]:
+        y[0] = 0.0
+        return
+    v = u[1]
+    if p[5] > v:                                  # max(v, min_speed), NaN passes through
+        v = p[5]
+    v = v * p[6]
+    m = int(p[7])
+    acc = 0.0
+    w = p[3]
+    for i in range(m):
+        acc += p[_P_HEADER + i] * math.sin(w * t + p[_P_HEADER + m + i])
+    wave = acc / m
+    err = u[0] - u[2]
+    y[0] = (u[4] + p[1] * u[3] - p[0] * err) / (p[2] * v) - wave
+
+
+class ModelBasedOrientationController(KernelBlock):
     """The joint offset φ0 that makes θ track θ_ref, (3.11):
 
     .. math::
@@ -29,11 +61,15 @@ class ModelBasedOrientationController(AbstractBlock):
 
     Inputs: ``theta``, ``speed_forward_rel``, ``theta_ref``, ``dtheta_ref``, ``ddtheta_ref``.
     Output: ``phi0_cmd`` (joint units: m on the control-oriented model, rad on the complex one).
+
+    Compiled kernel: :func:`orientation_control_outputs` (no states), parameter vector
+    ``[k_θ, λ_1, λ_2, ω, start_time, min_speed, speed_scale, N−1, α g(i)…, (i−1)δ…]``.
     """
 
     name = "orientation_control"
     input_names = ("theta", "speed_forward_rel", "theta_ref", "dtheta_ref", "ddtheta_ref")
     output_names = ("phi0_cmd",)
+    output_shapes = {"phi0_cmd": ()}
     feedthrough = True
 
     def __init__(self, *, k_theta: float, lambda_1: float, lambda_2: float, amplitude: float,
@@ -48,21 +84,19 @@ class ModelBasedOrientationController(AbstractBlock):
         if not (math.isfinite(start_time) and start_time >= 0):
             raise ValueError(f"control.start_time = {start_time!r}: must be a finite number >= 0 (s)")
         self.k_theta, self.lambda_1, self.lambda_2 = float(k_theta), float(lambda_1), float(lambda_2)
-        self._amp = float(amplitude) * np.asarray(profile, dtype=float)
+        self._amp = float(amplitude) * np.asarray(profile, dtype=float).ravel()
+        if self._amp.size == 0:
+            raise ValueError("control: the gait amplitude profile is empty (needs N − 1 >= 1 values)")
         self._phase = np.arange(len(self._amp)) * float(phase_shift)
         self.frequency = float(frequency)
         self.start_time = float(start_time)
         self.min_speed = float(min_speed)
         self.speed_scale = float(speed_scale)
 
-    def outputs(self, t: float, x: np.ndarray, u: Mapping[str, Any]) -> dict[str, Any]:
-        if t < self.start_time:
-            return {"phi0_cmd": 0.0}
-        v = max(u["speed_forward_rel"], self.min_speed) * self.speed_scale
-        err = u["theta"] - u["theta_ref"]
-        wave = float(np.mean(self._amp * np.sin(self.frequency * t + self._phase)))
-        phi0 = (u["ddtheta_ref"] + self.lambda_1 * u["dtheta_ref"] - self.k_theta * err) / (self.lambda_2 * v) - wave
-        return {"phi0_cmd": phi0}
+    def kernel(self) -> Kernel:
+        head = [self.k_theta, self.lambda_1, self.lambda_2, self.frequency, self.start_time, self.min_speed,
+                self.speed_scale, float(self._amp.size)]
+        return Kernel(params=np.concatenate([head, self._amp, self._phase]), outputs=orientation_control_outputs)
 
     def breakpoints(self, t0: float, t1: float) -> list[float]:
         return [self.start_time] if t0 < self.start_time < t1 else []

@@ -3,17 +3,43 @@
 from __future__ import annotations
 
 import math
-from typing import Any, Mapping
 
 import numpy as np
 
-from ..sim.blocks import AbstractBlock
-from .paths import StraightLine
+from ..sim.kernel import Kernel, KernelBlock, njit
+from .paths import StraightLine, straight_line_path_frame
 
-__all__ = ["IntegralLOSGuidance", "crab_angle", "ilos_equilibrium"]
+__all__ = ["IntegralLOSGuidance", "crab_angle", "ilos_equilibrium", "ilos_outputs", "ilos_derivatives"]
+
+# Parameter vector of the kernels: [point_x (m), point_y (m), γ (rad), Δ (m), σ (m/s)].
 
 
-class IntegralLOSGuidance(AbstractBlock):
+@njit
+def ilos_outputs(t, x, z, u, p, y):  # pragma: no cover - compiled
+    """(3.10a) in the path frame: ``θ_ref = γ − arctan((ȳ + σ y_int) / Δ)`` (rad), and ȳ (m).
+
+    ``x = [y_int]`` (m), ``u = guidance_position`` (2, m), ``p`` = [point_x, point_y, γ, Δ, σ];
+    ``y = [theta_ref_cmd, cross_track_error]``. ȳ is the cross-track error of the controlled
+    point (:func:`~uwsnake.guidance.paths.straight_line_path_frame`); γ = 0 is the thesis's x axis.
+    """
+    e = straight_line_path_frame(u[0], u[1], p[0], p[1], p[2])[1]
+    y[0] = p[2] - math.atan((e + p[4] * x[0]) / p[3])
+    y[1] = e
+
+
+@njit
+def ilos_derivatives(t, x, z, u, p, dx):  # pragma: no cover - compiled
+    """(3.10b), anti-wind-up form: ``ẏ_int = Δ ȳ / ((ȳ + σ y_int)² + Δ²)``, m/s.
+
+    Erratum: the thesis prints the time derivative of ȳ in the numerator; the law of (3.16) and
+    of the integral LOS literature it cites has ``Δ ȳ``.
+    """
+    e = straight_line_path_frame(u[0], u[1], p[0], p[1], p[2])[1]
+    d = p[3]
+    dx[0] = d * e / ((e + p[4] * x[0]) ** 2 + d * d)
+
+
+class IntegralLOSGuidance(KernelBlock):
     """Integral LOS (3.10) in the path frame of a :class:`StraightLine`.
 
     .. math::
@@ -27,6 +53,9 @@ class IntegralLOSGuidance(AbstractBlock):
     Input ``guidance_position`` (the controlled point, m). Outputs ``theta_ref_cmd`` (rad) and
     ``cross_track_error`` (m). State ``y_int`` (m).
 
+    Compiled kernels: :func:`ilos_outputs`, :func:`ilos_derivatives`, parameter vector
+    ``[point_x, point_y, γ, Δ, σ]``.
+
     Parameters
     ----------
     path : StraightLine
@@ -34,12 +63,15 @@ class IntegralLOSGuidance(AbstractBlock):
         Δ > 0, m.
     integral_gain : float
         σ > 0, m/s.
+    y_int0 : float
+        Initial integral state, m.
     """
 
     name = "guidance"
     state_names = ("y_int",)
     input_names = ("guidance_position",)
     output_names = ("theta_ref_cmd", "cross_track_error")
+    output_shapes = {"theta_ref_cmd": (), "cross_track_error": ()}
     feedthrough = True
 
     def __init__(self, path: StraightLine, *, lookahead: float, integral_gain: float, y_int0: float = 0.0) -> None:
@@ -55,15 +87,9 @@ class IntegralLOSGuidance(AbstractBlock):
     def initial_state(self) -> np.ndarray:
         return np.array([self.y_int0])
 
-    def derivatives(self, t: float, x: np.ndarray, u: Mapping[str, Any]) -> np.ndarray:
-        e = self.path.cross_track(u["guidance_position"])
-        d = self.lookahead
-        return np.array([d * e / ((e + self.integral_gain * x[0]) ** 2 + d * d)])
-
-    def outputs(self, t: float, x: np.ndarray, u: Mapping[str, Any]) -> dict[str, Any]:
-        e = self.path.cross_track(u["guidance_position"])
-        return {"theta_ref_cmd": self.path.angle - math.atan((e + self.integral_gain * x[0]) / self.lookahead),
-                "cross_track_error": e}
+    def kernel(self) -> Kernel:
+        return Kernel(params=self.path.parameters() + [self.lookahead, self.integral_gain],
+                      outputs=ilos_outputs, derivatives=ilos_derivatives)
 
 
 def crab_angle(v_t_rel: float, current_cross: float) -> float:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from abc import abstractmethod
+import math
 from typing import Any, Mapping
 
 import numpy as np
@@ -106,3 +107,81 @@ class AbstractRobotModel(AbstractBlock):
             "v_t_rel": ch * rx + sh * ry, "v_n_rel": -sh * rx + ch * ry,
             "speed": np.hypot(vx, vy), "speed_rel": np.hypot(rx, ry),
         }
+
+
+# ============================================================================ compiled accessors
+# Both models share the positions of θ_N, p, θ̇_N in the state (complex: θ_N = x[N−1], p = x[N:N+2],
+# θ̇_N = x[2N+1]; control-oriented: θ = x[N−1], p = x[N:N+2], v_θ = x[2N+1]) and the state size
+# 2N + 4. Blocks that read ``plant_state`` start their parameter vector with
+# :func:`plant_header` = ``[kind, N, V_x, V_y]`` and call these functions.
+from ..sim.kernel import njit  # noqa: E402
+
+#: Model kinds in compiled parameter vectors.
+KIND_COMPLEX = 0
+KIND_CONTROL_ORIENTED = 1
+#: Length of :func:`plant_header`.
+PLANT_HEADER = 4
+
+
+def plant_header(model: "AbstractRobotModel") -> list[float]:
+    """``[kind, N, V_x, V_y]``: what a compiled kernel needs to read the model's state."""
+    kind = KIND_COMPLEX if model.kind == "complex" else KIND_CONTROL_ORIENTED
+    return [float(kind), float(model.n), float(model.current[0]), float(model.current[1])]
+
+
+@njit
+def plant_orientation(kind, n, xp):  # pragma: no cover - compiled
+    """θ̄ (2.3) of the complex model, θ (Def. 6) of the control-oriented one, rad."""
+    if kind == KIND_COMPLEX:
+        acc = 0.0
+        for i in range(n):
+            acc += xp[i]
+        return acc / n
+    return xp[n - 1]
+
+
+@njit
+def plant_heading(kind, n, xp):  # pragma: no cover - compiled
+    """θ_N (Def. 4), rad (θ for the control-oriented model)."""
+    return xp[n - 1]
+
+
+@njit
+def plant_heading_rate(kind, n, xp):  # pragma: no cover - compiled
+    """θ̇_N, rad/s."""
+    return xp[2 * n + 1]
+
+
+@njit
+def plant_position(kind, n, xp):  # pragma: no cover - compiled
+    """CM position ``(p_x, p_y)``, m."""
+    return xp[n], xp[n + 1]
+
+
+@njit
+def plant_velocity(kind, n, xp):  # pragma: no cover - compiled
+    """CM velocity ``(ṗ_x, ṗ_y)`` in the inertial frame, m/s ((2.33c, d) for the control-oriented model)."""
+    if kind == KIND_COMPLEX:
+        return xp[2 * n + 2], xp[2 * n + 3]
+    k = n - 1
+    th = xp[k]
+    vt = xp[2 * k + 4]
+    vn = xp[2 * k + 5]
+    c = math.cos(th)
+    s = math.sin(th)
+    return vt * c - vn * s, vt * s + vn * c
+
+
+@njit
+def plant_joints(kind, n, xp, phi, dphi):  # pragma: no cover - compiled
+    """Joint coordinates and rates into ``phi``, ``dphi`` (N−1 each): (2.1) ``φ_i = θ_{i+1} − θ_i``
+    for the complex model (rad), the prismatic coordinates for the control-oriented one (m)."""
+    k = n - 1
+    if kind == KIND_COMPLEX:
+        for i in range(k):
+            phi[i] = xp[i + 1] - xp[i]
+            dphi[i] = xp[n + 3 + i] - xp[n + 2 + i]
+    else:
+        for i in range(k):
+            phi[i] = xp[i]
+            dphi[i] = xp[k + 3 + i]

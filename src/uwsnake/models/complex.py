@@ -7,18 +7,147 @@ State ``x = [theta_1..theta_N, p_x, p_y, theta_dot_1..theta_dot_N, p_x_dot, p_y_
 
 from __future__ import annotations
 
+import math
 from typing import Any, Mapping
 
 import numpy as np
 
 from ..params import RobotParameters
-from .base import AbstractRobotModel
-from .hydrodynamics import FluidModel, drag_forces, fluid_torques
+from ..sim.kernel import Kernel, KernelBlock, njit
+from .base import PLANT_HEADER, AbstractRobotModel, plant_header
+from .hydrodynamics import FluidModel, link_drag, link_fluid_torque
 
-__all__ = ["ComplexModel"]
+__all__ = ["ComplexModel", "complex_dynamics_terms", "complex_derivatives", "cholesky_solve"]
+
+# Parameter vector of the complex model (after the plant header [kind, N, V_x, V_y]):
+#   4 m l², 5 J, 6 c_t, 7 c_n, 8 c_θ1, 9 c_θ2, 10 linear, 11 quadratic, 12 torque (flags 1/0),
+#   13 N m, then V (N×N), l K (N×N), row-major.
+_P_SCALARS = PLANT_HEADER + 10
 
 
-class ComplexModel(AbstractRobotModel):
+# ============================================================================ kernels
+@njit
+def complex_dynamics_terms(x, p, M, F, fx, fy):  # pragma: no cover - compiled
+    """The torque-free terms of (2.18a) and the drag sum of (2.18b) at state ``x``.
+
+    Fills ``M = M_θ = J I + m l² V∘cos(θ_i − θ_j)`` (N×N) and
+    ``F = −W_θ θ̇² + τ_R + l S_θ K f_{D,x} − l C_θ K f_{D,y}`` (N), with ``W_θ = m l² V∘sin(θ_i − θ_j)``,
+    the drag (2.13) on the link velocities (2.6) relative to the current (into ``fx``, ``fy``, N),
+    and the fluid torques (2.16); so that ``M θ̈ = F − Dᵀu``. Returns ``(Σ f_x, Σ f_y)``, N.
+    """
+    n = int(p[1])
+    vcx = p[2]
+    vcy = p[3]
+    ml2 = p[4]
+    J = p[5]
+    c_t = p[6]
+    c_n = p[7]
+    c_th1 = p[8]
+    c_th2 = p[9]
+    lin = p[10] != 0.0
+    quad = p[11] != 0.0
+    torque = p[12] != 0.0
+    V = p[_P_SCALARS:_P_SCALARS + n * n].reshape((n, n))
+    lK = p[_P_SCALARS + n * n:_P_SCALARS + 2 * n * n].reshape((n, n))
+    s = np.empty(n)
+    c = np.empty(n)
+    for i in range(n):
+        s[i] = math.sin(x[i])
+        c[i] = math.cos(x[i])
+    pdx = x[2 * n + 2]
+    pdy = x[2 * n + 3]
+    sum_fx = 0.0
+    sum_fy = 0.0
+    for i in range(n):
+        # (2.6): Ẋ = l Kᵀ S θ̇ + e ṗ_x, Ẏ = −l Kᵀ C θ̇ + e ṗ_y, relative to the current
+        ax = 0.0
+        ay = 0.0
+        for j in range(n):
+            d = x[n + 2 + j]
+            ax += lK[j, i] * s[j] * d
+            ay += lK[j, i] * c[j] * d
+        fx[i], fy[i] = link_drag(s[i], c[i], ax + pdx - vcx, -ay + pdy - vcy, c_t, c_n, lin, quad)
+        sum_fx += fx[i]
+        sum_fy += fy[i]
+    for i in range(n):
+        wq = 0.0
+        kx = 0.0
+        ky = 0.0
+        for j in range(n):
+            cij = c[i] * c[j] + s[i] * s[j]            # cos(θ_i − θ_j)
+            sij = s[i] * c[j] - c[i] * s[j]            # sin(θ_i − θ_j)
+            M[i, j] = ml2 * V[i, j] * cij
+            d = x[n + 2 + j]
+            wq += V[i, j] * sij * d * d
+            kx += lK[i, j] * fx[j]
+            ky += lK[i, j] * fy[j]
+        M[i, i] += J
+        Fi = -ml2 * wq + s[i] * kx - c[i] * ky
+        if torque:                                      # (2.16)
+            Fi += link_fluid_torque(x[n + 2 + i], c_th1, c_th2)
+        F[i] = Fi
+    return sum_fx, sum_fy
+
+
+@njit
+def cholesky_solve(A, b, n):  # pragma: no cover - compiled
+    """Solve ``A v = b`` in place (``b`` becomes v) for symmetric positive definite ``A`` (N×N;
+    ``A`` is overwritten by its Cholesky factor)."""
+    for j in range(n):
+        d = A[j, j]
+        for k in range(j):
+            d -= A[j, k] * A[j, k]
+        d = math.sqrt(d)
+        A[j, j] = d
+        for i in range(j + 1, n):
+            acc = A[i, j]
+            for k in range(j):
+                acc -= A[i, k] * A[j, k]
+            A[i, j] = acc / d
+    for i in range(n):
+        acc = b[i]
+        for k in range(i):
+            acc -= A[i, k] * b[k]
+        b[i] = acc / A[i, i]
+    for i in range(n - 1, -1, -1):
+        acc = b[i]
+        for k in range(i + 1, n):
+            acc -= A[k, i] * b[k]
+        b[i] = acc / A[i, i]
+
+
+@njit
+def complex_outputs(t, x, z, u, p, y):  # pragma: no cover - compiled
+    """``plant_state``: the whole state."""
+    for i in range(x.shape[0]):
+        y[i] = x[i]
+
+
+@njit
+def complex_derivatives(t, x, z, u, p, dx):  # pragma: no cover - compiled
+    """(2.18): ``M_θ θ̈ = F − Dᵀu`` (solved by Cholesky, M_θ is positive definite), ``N m p̈ = Σ f_D``."""
+    n = int(p[1])
+    M = np.empty((n, n))
+    F = np.empty(n)
+    fx = np.empty(n)
+    fy = np.empty(n)
+    sfx, sfy = complex_dynamics_terms(x, p, M, F, fx, fy)
+    for i in range(n):                                 # F − Dᵀu, (Dᵀu)_i = u_i − u_{i−1}
+        if i < n - 1:
+            F[i] -= u[i]
+        if i > 0:
+            F[i] += u[i - 1]
+    cholesky_solve(M, F, n)
+    for i in range(n + 2):
+        dx[i] = x[n + 2 + i]
+    for i in range(n):
+        dx[n + 2 + i] = F[i]
+    dx[2 * n + 2] = sfx / p[13]
+    dx[2 * n + 3] = sfy / p[13]
+
+
+
+class ComplexModel(KernelBlock, AbstractRobotModel):
     """N-link model with anisotropic linear and quadratic drag and fluid torques, (2.18).
 
     .. math::
@@ -46,10 +175,19 @@ class ComplexModel(AbstractRobotModel):
         self.state_names = (tuple(f"theta_{i}" for i in range(1, n + 1)) + ("p_x", "p_y")
                             + tuple(f"theta_dot_{i}" for i in range(1, n + 1)) + ("p_x_dot", "p_y_dot"))
         p = params
-        self._ml2 = p.link_mass * p.l ** 2
         self._lKT = p.l * self.mats.K.T
-        self._lK = p.l * self.mats.K
-        self._JI = p.link_inertia * np.eye(n)
+        self.output_shapes = {"plant_state": (2 * n + 4,)}
+
+    def kernel(self) -> Kernel:
+        p, f = self.params, self.fluid
+        par = np.concatenate([plant_header(self),
+                              [p.link_mass * p.l ** 2, p.link_inertia, p.c_t, p.c_n, p.c_theta_1, p.c_theta_2,
+                               float(f.linear_drag), float(f.quadratic_drag), float(f.fluid_torque), p.total_mass],
+                              self.mats.V.ravel(), (p.l * self.mats.K).ravel()])
+        return Kernel(par, complex_outputs, complex_derivatives)
+
+    def outputs(self, t: float, x: np.ndarray, u: Mapping[str, Any]) -> dict[str, Any]:
+        return {"plant_state": x}
 
     # ----------------------------------------------------------------- state layout
     def split(self, x: np.ndarray):
@@ -69,7 +207,8 @@ class ComplexModel(AbstractRobotModel):
         return self._lKT @ (s * dtheta) + pdot[0], -(self._lKT @ (c * dtheta)) + pdot[1]
 
     def dynamics_terms(self, x: np.ndarray):
-        """The terms of (2.18) that do not depend on the joint torques.
+        """The terms of (2.18) that do not depend on the joint torques (the compiled
+        :func:`complex_dynamics_terms`).
 
         Returns
         -------
@@ -82,36 +221,9 @@ class ComplexModel(AbstractRobotModel):
             Drag forces on the links (2.13), N.
         """
         n = self.n
-        theta = x[:n]
-        dtheta = x[n + 2:2 * n + 2]
-        pdot = x[2 * n + 2:]
-        s, c = np.sin(theta), np.cos(theta)
-        xd, yd = self.link_velocities(s, c, dtheta, pdot)
-        p = self.params
-        f_x, f_y = drag_forces(s, c, xd - self.current[0], yd - self.current[1], p.c_t, p.c_n, self.fluid)
-        diff = theta[:, None] - theta[None, :]
-        V = self.mats.V
-        M = self._JI + self._ml2 * (V * np.cos(diff))
-        W = self._ml2 * (V * np.sin(diff))
-        F = (-(W @ (dtheta * dtheta)) + fluid_torques(dtheta, p.c_theta_1, p.c_theta_2, self.fluid)
-             + s * (self._lK @ f_x) - c * (self._lK @ f_y))
+        M, F, f_x, f_y = np.empty((n, n)), np.empty(n), np.empty(n), np.empty(n)
+        complex_dynamics_terms(np.ascontiguousarray(x, dtype=float), self.compiled().params, M, F, f_x, f_y)
         return M, F, f_x, f_y
-
-    def accelerations(self, x: np.ndarray, u: np.ndarray):
-        """``(θ̈, p̈)`` from (2.18a) and (2.18b) for joint torques ``u``."""
-        M, F, f_x, f_y = self.dynamics_terms(x)
-        ddtheta = np.linalg.solve(M, F - self.mats.D.T @ u)
-        ddp = np.array([f_x.sum(), f_y.sum()]) / self.params.total_mass
-        return ddtheta, ddp
-
-    def derivatives(self, t: float, x: np.ndarray, u: Mapping[str, Any]) -> np.ndarray:
-        ddtheta, ddp = self.accelerations(x, u["u"])
-        n = self.n
-        out = np.empty_like(x)
-        out[:n + 2] = x[n + 2:]
-        out[n + 2:2 * n + 2] = ddtheta
-        out[2 * n + 2:] = ddp
-        return out
 
     # ----------------------------------------------------------------- signals
     def joint_coordinates(self, x: np.ndarray):
@@ -141,9 +253,11 @@ class ComplexModel(AbstractRobotModel):
         return sig
 
     def link_positions(self, x: np.ndarray) -> np.ndarray:
-        """Link CMs ``X = −l Kᵀ cos θ + e p_x``, ``Y = −l Kᵀ sin θ + e p_y``, shape (N, 2), m."""
-        theta, p, _, _ = self.split(x)
-        return np.column_stack([-self._lKT @ np.cos(theta) + p[0], -self._lKT @ np.sin(theta) + p[1]])
+        """Link CMs ``X = −l Kᵀ cos θ + e p_x``, ``Y = −l Kᵀ sin θ + e p_y``, shape (N, 2) — or
+        (T, N, 2) for states of shape (T, n_states) — m."""
+        theta, p, _, _ = self.split(np.asarray(x))
+        lK = self._lKT.T
+        return np.stack([-(np.cos(theta) @ lK) + p[..., :1], -(np.sin(theta) @ lK) + p[..., 1:]], axis=-1)
 
     def orientation(self, x: np.ndarray) -> float:
         """Average orientation θ̄ (2.3), rad."""

@@ -10,17 +10,90 @@ Erratum: the joint damping printed ``c_d`` in (2.33e) is ``c_n``, as derived in 
 
 from __future__ import annotations
 
+import math
 from typing import Any, Mapping
 
 import numpy as np
 
 from ..params import RobotParameters
-from .base import AbstractRobotModel
+from ..sim.kernel import Kernel, KernelBlock, njit
+from .base import PLANT_HEADER, AbstractRobotModel, plant_header
 
-__all__ = ["ControlOrientedModel"]
+__all__ = ["ControlOrientedModel", "control_oriented_derivatives", "relative_velocity_k"]
+
+# Parameter vector (after the plant header [kind, N, V_x, V_y]):
+#   4 m, 5 c_t, 6 c_n, 7 c_p, 8 λ1, 9 λ2, then A Dᵀ, D Dᵀ, A D̄, (D Dᵀ)⁻¹ ((N−1)×(N−1) each, row-major).
+_P_SCALARS = PLANT_HEADER + 6
 
 
-class ControlOrientedModel(AbstractRobotModel):
+@njit
+def relative_velocity_k(theta, v_t, v_n, vcx, vcy):  # pragma: no cover - compiled
+    """``(v_t,rel, v_n,rel) = (v_t, v_n) − R_θᵀ v_c`` (2.20), m/s."""
+    c = math.cos(theta)
+    s = math.sin(theta)
+    return v_t - (c * vcx + s * vcy), v_n - (-s * vcx + c * vcy)
+
+
+@njit
+def control_oriented_matrix(p, which):  # pragma: no cover - compiled
+    """One of the (N−1)×(N−1) matrices of the parameter vector: 0 A Dᵀ, 1 D Dᵀ, 2 A D̄, 3 (D Dᵀ)⁻¹."""
+    k = int(p[1]) - 1
+    a = _P_SCALARS + which * k * k
+    return p[a:a + k * k].reshape((k, k))
+
+
+@njit
+def control_oriented_outputs(t, x, z, u, p, y):  # pragma: no cover - compiled
+    """``plant_state``: the whole state."""
+    for i in range(x.shape[0]):
+        y[i] = x[i]
+
+
+@njit
+def control_oriented_derivatives(t, x, z, u, p, dx):  # pragma: no cover - compiled
+    """(2.33a–h) with the current (2.20); the joint damping of (2.33e) is c_n (erratum)."""
+    n = int(p[1])
+    k = n - 1
+    m = p[4]
+    c_t = p[5]
+    c_n = p[6]
+    c_p = p[7]
+    lam1 = p[8]
+    lam2 = p[9]
+    ADT = control_oriented_matrix(p, 0)
+    DDT = control_oriented_matrix(p, 1)
+    ADbar = control_oriented_matrix(p, 2)
+    theta = x[k]
+    v_theta = x[2 * k + 3]
+    v_t = x[2 * k + 4]
+    v_n = x[2 * k + 5]
+    c = math.cos(theta)
+    s = math.sin(theta)
+    vt_rel, vn_rel = relative_velocity_k(theta, v_t, v_n, p[2], p[3])
+    sum_phi = 0.0
+    phi_adv = 0.0
+    for i in range(k):
+        sum_phi += x[i]
+        a1 = 0.0
+        a2 = 0.0
+        a3 = 0.0
+        for j in range(k):
+            a1 += ADbar[i, j] * x[k + 3 + j]
+            a2 += ADT[i, j] * x[j]
+            a3 += DDT[i, j] * u[j]
+        phi_adv += x[i] * a1
+        dx[i] = x[k + 3 + i]                                                     # (2.33a)
+        dx[k + 3 + i] = (-c_n * x[k + 3 + i] + c_p * vt_rel * a2 + a3) / m       # (2.33e)
+    dx[k] = v_theta                                                              # (2.33b)
+    dx[k + 1] = v_t * c - v_n * s                                                # (2.33c)
+    dx[k + 2] = v_t * s + v_n * c                                                # (2.33d)
+    dx[2 * k + 3] = -lam1 * v_theta + lam2 / k * vt_rel * sum_phi               # (2.33f)
+    dx[2 * k + 4] = (-c_t / m * vt_rel + 2.0 * c_p / (n * m) * sum_phi * vn_rel
+                     - c_p / (n * m) * phi_adv)                                  # (2.33g)
+    dx[2 * k + 5] = -c_n / m * vn_rel + 2.0 * c_p / (n * m) * sum_phi * vt_rel  # (2.33h)
+
+
+class ControlOrientedModel(KernelBlock, AbstractRobotModel):
     """Control-oriented model (2.33).
 
     .. math::
@@ -42,9 +115,16 @@ class ControlOrientedModel(AbstractRobotModel):
         joints = tuple(f"phi_{i}" for i in range(1, n))
         self.state_names = (joints + ("theta", "p_x", "p_y") + tuple(f"v_{j}" for j in joints)
                             + ("v_theta", "v_t", "v_n"))
-        self._ADT = self.mats.ADT
-        self._AD_bar = self.mats.AD_bar
-        self._DDT = self.mats.DDT
+        self.output_shapes = {"plant_state": (2 * n + 4,)}
+
+    def kernel(self) -> Kernel:
+        p, mats = self.params, self.mats
+        par = np.concatenate([plant_header(self), [p.link_mass, p.c_t, p.c_n, p.c_p, p.lambda_1, p.lambda_2],
+                              mats.ADT.ravel(), mats.DDT.ravel(), mats.AD_bar.ravel(), mats.DDT_inv.ravel()])
+        return Kernel(par, control_oriented_outputs, control_oriented_derivatives)
+
+    def outputs(self, t: float, x: np.ndarray, u: Mapping[str, Any]) -> dict[str, Any]:
+        return {"plant_state": x}
 
     def split(self, x: np.ndarray):
         """``(phi, theta, p, v_phi, v_theta, v_t, v_n)`` views (last axis)."""
@@ -60,36 +140,10 @@ class ControlOrientedModel(AbstractRobotModel):
         return x
 
     def relative_velocity(self, theta, v_t, v_n):
-        """``(v_t,rel, v_n,rel)`` of (2.20)."""
+        """``(v_t,rel, v_n,rel)`` of (2.20) (vectorised form of :func:`relative_velocity_k`)."""
         c, s = np.cos(theta), np.sin(theta)
         vcx, vcy = self.current
         return v_t - (c * vcx + s * vcy), v_n - (-s * vcx + c * vcy)
-
-    def derivatives(self, t: float, x: np.ndarray, u: Mapping[str, Any]) -> np.ndarray:
-        n, k = self.n, self.n - 1
-        p = self.params
-        m = p.link_mass
-        phi = x[:k]
-        theta = x[k]
-        v_phi = x[k + 3:2 * k + 3]
-        v_theta, v_t, v_n = x[2 * k + 3], x[2 * k + 4], x[2 * k + 5]
-        c, s = np.cos(theta), np.sin(theta)
-        vcx, vcy = self.current
-        vt_rel = v_t - (c * vcx + s * vcy)
-        vn_rel = v_n - (-s * vcx + c * vcy)
-        sum_phi = phi.sum()
-        out = np.empty_like(x)
-        out[:k] = v_phi                                                    # (2.33a)
-        out[k] = v_theta                                                   # (2.33b)
-        out[k + 1] = v_t * c - v_n * s                                     # (2.33c)
-        out[k + 2] = v_t * s + v_n * c                                     # (2.33d)
-        out[k + 3:2 * k + 3] = (-p.c_n * v_phi + p.c_p * vt_rel * (self._ADT @ phi)
-                                + self._DDT @ u["u"]) / m                  # (2.33e), c_d -> c_n
-        out[2 * k + 3] = -p.lambda_1 * v_theta + p.lambda_2 / k * vt_rel * sum_phi   # (2.33f)
-        out[2 * k + 4] = (-p.c_t / m * vt_rel + 2 * p.c_p / (n * m) * sum_phi * vn_rel
-                          - p.c_p / (n * m) * (phi @ (self._AD_bar @ v_phi)))        # (2.33g)
-        out[2 * k + 5] = -p.c_n / m * vn_rel + 2 * p.c_p / (n * m) * sum_phi * vt_rel  # (2.33h)
-        return out
 
     # ----------------------------------------------------------------- signals
     def orientation(self, x: np.ndarray) -> float:
@@ -129,9 +183,10 @@ class ControlOrientedModel(AbstractRobotModel):
         return sig
 
     def link_positions(self, x: np.ndarray) -> np.ndarray:
-        """Link CMs from (2.22) with ``t = −L D̄ ē`` (erratum: L, not l) and ``n = −D̄ φ``, rotated by θ."""
-        phi, theta, p, *_ = self.split(x)
+        """Link CMs from (2.22) with ``t = −L D̄ ē`` (erratum: L, not l) and ``n = −D̄ φ``, rotated by θ;
+        shape (N, 2), or (T, N, 2) for states of shape (T, n_states), m."""
+        phi, theta, p, *_ = self.split(np.asarray(x))
         t_rel = -self.params.link_length * (self.mats.D_bar @ self.mats.e_bar)
-        n_rel = -(self.mats.D_bar @ phi)
-        c, s = np.cos(theta), np.sin(theta)
-        return np.column_stack([p[0] + c * t_rel - s * n_rel, p[1] + s * t_rel + c * n_rel])
+        n_rel = -(phi @ self.mats.D_bar.T)
+        c, s = np.cos(theta)[..., None], np.sin(theta)[..., None]
+        return np.stack([p[..., :1] + c * t_rel - s * n_rel, p[..., 1:] + s * t_rel + c * n_rel], axis=-1)

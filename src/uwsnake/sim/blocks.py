@@ -47,28 +47,39 @@ class AbstractBlock(ABC):
     output_names: tuple[str, ...] = ()
     feedthrough: bool = True
     #: Sampled blocks set a period (s): :meth:`update` then runs at t0, t0 + T, t0 + 2T, …, and
-    #: the states it changes are held (zero derivative) in between — a zero-order hold.
+    #: computes new discrete states, held in between — a zero-order hold.
     sample_period: float | None = None
+    #: Names of the discrete states (held commands, modes, counters): not integrated, changed
+    #: only by :meth:`update` at sample instants.
+    discrete_state_names: tuple[str, ...] = ()
+    #: Shapes of the outputs (``()`` scalar, ``(k,)`` vector); ``None`` when the block does not
+    #: declare them (a Python-only block, which the fused loop cannot compile).
+    output_shapes: Mapping[str, tuple[int, ...]] | None = None
 
     def initial_state(self) -> np.ndarray:
-        """Initial state, shape ``(len(state_names),)``."""
+        """Initial continuous state, shape ``(len(state_names),)``."""
         return np.zeros(len(self.state_names))
 
-    def derivatives(self, t: float, x: np.ndarray, u: Mapping[str, Any]) -> np.ndarray:
-        """Time derivative of the state."""
+    def initial_discrete_state(self) -> np.ndarray:
+        """Initial discrete state, shape ``(len(discrete_state_names),)``."""
+        return np.zeros(len(self.discrete_state_names))
+
+    def derivatives(self, t: float, x: np.ndarray, u: Mapping[str, Any], z: np.ndarray | None = None) -> np.ndarray:
+        """Time derivative of the continuous state."""
         return np.zeros(0)
 
     @abstractmethod
     def outputs(self, t: float, x: np.ndarray, u: Mapping[str, Any]) -> dict[str, Any]:
-        """Output signals, a dict with exactly the keys ``output_names``."""
+        """Output signals, a dict with exactly the keys ``output_names`` (blocks with discrete
+        states take them as a fourth argument ``z``)."""
 
     def breakpoints(self, t0: float, t1: float) -> list[float]:
         """Times in (t0, t1) where the block's inputs or dynamics jump (the solver restarts there)."""
         return []
 
-    def update(self, t: float, x: np.ndarray, u: Mapping[str, Any]) -> np.ndarray:
-        """Discrete update of a sampled block at a sample instant: the new state vector."""
-        return x
+    def update(self, t: float, x: np.ndarray, u: Mapping[str, Any], z: np.ndarray | None = None) -> np.ndarray:
+        """Discrete update of a sampled block at a sample instant: the new discrete state."""
+        return np.zeros(0) if z is None else z
 
 
 class ClosedLoop(AbstractBlock):
@@ -83,12 +94,18 @@ class ClosedLoop(AbstractBlock):
     external_inputs
         Signals a sub-diagram receives from outside (a controller's measurements); they become
         the diagram's ``input_names``. Empty for a closed loop.
+    external_shapes
+        Shapes of the external inputs (needed to fuse a sub-diagram into compiled code).
+
+    The loop state has two parts: the continuous states ``x`` (``state_names``, integrated) and
+    the discrete states ``z`` (``discrete_state_names``, changed only at sample instants).
     """
 
     feedthrough = True
 
     def __init__(self, blocks: Sequence[AbstractBlock], *, name: str = "closed_loop",
-                 external_inputs: Sequence[str] = ()) -> None:
+                 external_inputs: Sequence[str] = (),
+                 external_shapes: Mapping[str, tuple[int, ...]] | None = None) -> None:
         self.name = name
         self.blocks = tuple(blocks)
         names = [b.name for b in self.blocks]
@@ -109,17 +126,53 @@ class ClosedLoop(AbstractBlock):
                 if s not in producer and s not in external:
                     raise WiringError(f"block {b.name!r} reads signal {s!r}, which no block produces")
         self.input_names = external
+        self.producer = {s: b.name for s, b in producer.items()}
         self._order = self._evaluation_order(producer)
-        sizes = [len(b.state_names) for b in self.blocks]
-        offsets = np.concatenate([[0], np.cumsum(sizes)]).astype(int)
-        self._slices = {b.name: slice(int(offsets[i]), int(offsets[i + 1])) for i, b in enumerate(self.blocks)}
+        self._slices = self._layout(lambda b: len(b.state_names))
+        self._dslices = self._layout(lambda b: len(b.discrete_state_names))
         self.state_names = tuple(f"{b.name}.{s}" for b in self.blocks for s in b.state_names)
+        self.discrete_state_names = tuple(f"{b.name}.{s}" for b in self.blocks for s in b.discrete_state_names)
         self.output_names = tuple(producer)
         self._stateful = tuple(b for b in self.blocks if b.state_names)
         self._sampled = tuple(b for b in self.blocks if b.sample_period is not None)
         for b in self._sampled:
             if not (b.sample_period > 0):
                 raise WiringError(f"block {b.name!r}: sample_period = {b.sample_period!r} must be > 0")
+        for b in self.blocks:
+            if b.discrete_state_names and b.sample_period is None:
+                raise WiringError(f"block {b.name!r} has discrete states but no sample_period")
+        self.external_shapes = dict(external_shapes or {})
+        self.output_shapes = self._signal_shapes()
+
+    def _layout(self, size) -> dict[str, slice]:
+        sizes = [size(b) for b in self.blocks]
+        offsets = np.concatenate([[0], np.cumsum(sizes)]).astype(int)
+        return {b.name: slice(int(offsets[i]), int(offsets[i + 1])) for i, b in enumerate(self.blocks)}
+
+    def _signal_shapes(self) -> dict[str, tuple[int, ...]] | None:
+        """Shape of every signal, when every block declares its output shapes (else ``None``)."""
+        shapes: dict[str, tuple[int, ...]] = {}
+        for b in self.blocks:
+            if b.output_shapes is None:
+                return None
+            for s in b.output_names:
+                shapes[s] = tuple(b.output_shapes[s])
+        for s in self.input_names:
+            if s not in self.external_shapes:
+                return None
+        return shapes
+
+    @property
+    def signal_shapes(self) -> dict[str, tuple[int, ...]] | None:
+        """Shapes of the external inputs and of every signal (``None`` if a block does not declare them)."""
+        if self.output_shapes is None:
+            return None
+        return {**{s: tuple(self.external_shapes[s]) for s in self.input_names}, **self.output_shapes}
+
+    @property
+    def order(self) -> tuple[AbstractBlock, ...]:
+        """The blocks in evaluation order (producers of feedthrough inputs first)."""
+        return self._order
 
     def _evaluation_order(self, producer: Mapping[str, AbstractBlock]) -> tuple[AbstractBlock, ...]:
         order: list[AbstractBlock] = []
@@ -150,33 +203,53 @@ class ClosedLoop(AbstractBlock):
         raise KeyError(name)
 
     def state_slice(self, name: str) -> slice:
-        """Where block ``name``'s states sit in the loop state."""
+        """Where block ``name``'s continuous states sit in the loop state."""
         return self._slices[name]
 
+    def discrete_slice(self, name: str) -> slice:
+        """Where block ``name``'s discrete states sit in the loop's discrete state."""
+        return self._dslices[name]
+
     def initial_state(self) -> np.ndarray:
-        parts = [np.asarray(b.initial_state(), dtype=float) for b in self.blocks]
+        parts = [np.asarray(b.initial_state(), dtype=float).ravel() for b in self.blocks]
         return np.concatenate(parts) if parts else np.zeros(0)
 
-    def signals(self, t: float, x: np.ndarray, u: Mapping[str, Any] | None = None) -> dict[str, Any]:
-        """All signals of the loop at (t, x) (``u``: values of the external inputs of a sub-diagram)."""
+    def initial_discrete_state(self) -> np.ndarray:
+        parts = [np.asarray(b.initial_discrete_state(), dtype=float).ravel() for b in self.blocks]
+        return np.concatenate(parts) if parts else np.zeros(0)
+
+    def _z(self, z) -> np.ndarray:
+        return self.initial_discrete_state() if z is None else np.asarray(z, dtype=float)
+
+    def _eval(self, b: AbstractBlock, t: float, x: np.ndarray, z: np.ndarray, sig: Mapping[str, Any]):
+        if b.discrete_state_names:
+            return b.outputs(t, x[self._slices[b.name]], sig, z[self._dslices[b.name]])
+        return b.outputs(t, x[self._slices[b.name]], sig)
+
+    def signals(self, t: float, x: np.ndarray, u: Mapping[str, Any] | None = None,
+                z: np.ndarray | None = None) -> dict[str, Any]:
+        """All signals of the loop at (t, x, z), evaluated block by block (``u``: the external
+        inputs of a sub-diagram; ``z``: the discrete state, default the initial one)."""
         sig: dict[str, Any] = dict(u) if u else {}
-        sl = self._slices
+        z = self._z(z)
         for b in self._order:
-            sig.update(b.outputs(t, x[sl[b.name]], sig))
+            sig.update(self._eval(b, t, x, z, sig))
         return sig
 
-    def outputs(self, t: float, x: np.ndarray, u: Mapping[str, Any] | None = None) -> dict[str, Any]:
-        return self.signals(t, x, u)
+    def outputs(self, t: float, x: np.ndarray, u: Mapping[str, Any] | None = None,
+                z: np.ndarray | None = None) -> dict[str, Any]:
+        return self.signals(t, x, u, z)
 
-    def derivatives(self, t: float, x: np.ndarray, u: Mapping[str, Any] | None = None) -> np.ndarray:
-        sig = self.signals(t, x, u)
-        sl = self._slices
+    def derivatives(self, t: float, x: np.ndarray, u: Mapping[str, Any] | None = None,
+                    z: np.ndarray | None = None) -> np.ndarray:
         if not self._stateful:
             return np.zeros(0)
-        if len(self._stateful) == 1:
-            b = self._stateful[0]
-            return b.derivatives(t, x[sl[b.name]], sig)
-        return np.concatenate([b.derivatives(t, x[sl[b.name]], sig) for b in self._stateful])
+        z = self._z(z)
+        sig = self.signals(t, x, u, z)
+        sl, dsl = self._slices, self._dslices
+        parts = [b.derivatives(t, x[sl[b.name]], sig, z[dsl[b.name]]) if b.discrete_state_names
+                 else b.derivatives(t, x[sl[b.name]], sig) for b in self._stateful]
+        return parts[0] if len(parts) == 1 else np.concatenate(parts)
 
     def breakpoints(self, t0: float, t1: float) -> list[float]:
         return sorted({bp for b in self.blocks for bp in b.breakpoints(t0, t1) if t0 < bp < t1})
@@ -186,6 +259,11 @@ class ClosedLoop(AbstractBlock):
         """Whether any block has discrete updates."""
         return bool(self._sampled)
 
+    @property
+    def sampled_blocks(self) -> tuple[AbstractBlock, ...]:
+        """The blocks with a sample period, in evaluation order."""
+        return tuple(b for b in self._order if b.sample_period is not None)
+
     def sample_times(self, t0: float, t1: float) -> list[float]:
         """Sample instants in [t0, t1) of all sampled blocks (each from its own period, starting at t0)."""
         times: set[float] = set()
@@ -194,17 +272,22 @@ class ClosedLoop(AbstractBlock):
             times.update(float(v) for v in t0 + k * b.sample_period if v < t1 - 1e-12)
         return sorted(times)
 
-    def update(self, t: float, x: np.ndarray, u: Mapping[str, Any] | None = None, *, t0: float = 0.0) -> np.ndarray:
-        """Apply the discrete updates of the blocks whose sample instant is ``t`` (periods counted from ``t0``)."""
-        due = {b.name for b in self._sampled
-               if abs((t - t0) / b.sample_period - round((t - t0) / b.sample_period)) < 1e-7}
-        if not due:
-            return x
-        x = np.array(x, dtype=float)
-        # in evaluation order, each with the signals as updated so far: a sampled controller sees
-        # the measurement its sampled sensor took at the same instant
-        for b in self._order:
-            if b.name in due:
-                sl = self._slices[b.name]
-                x[sl] = b.update(t, x[sl], self.signals(t, x, u))
-        return x
+    def due(self, t: float, t0: float = 0.0) -> tuple[bool, ...]:
+        """For each of :attr:`sampled_blocks`: whether ``t`` is one of its sample instants."""
+        return tuple(abs((t - t0) / b.sample_period - round((t - t0) / b.sample_period)) < 1e-7
+                     for b in self.sampled_blocks)
+
+    def update(self, t: float, x: np.ndarray, u: Mapping[str, Any] | None = None, z: np.ndarray | None = None,
+               *, t0: float = 0.0) -> np.ndarray:
+        """The discrete state after the updates of the blocks whose sample instant is ``t``
+        (periods counted from ``t0``), applied in evaluation order: a sampled controller sees the
+        measurement its sampled sensor took at the same instant."""
+        z = np.array(self._z(z), dtype=float)
+        due = self.due(t, t0)
+        if not any(due):
+            return z
+        for b, d in zip(self.sampled_blocks, due):
+            if d:
+                sl = self._dslices[b.name]
+                z[sl] = b.update(t, x[self._slices[b.name]], self.signals(t, x, u, z), z[sl])
+        return z

@@ -79,6 +79,10 @@ class Result:
         The resolved scenario the run came from (SI units), if any.
     n_rhs : int
         Number of right-hand-side evaluations.
+    discrete : ndarray (T, n_discrete)
+        The discrete states held at each grid time (at a sample instant after t_start, the value
+        held up to it; at t_start, the value after the first update).
+    discrete_names : tuple of str
     """
 
     t: np.ndarray
@@ -90,6 +94,12 @@ class Result:
     units: dict[str, str] = field(default_factory=dict)
     config: dict[str, Any] = field(default_factory=dict)
     n_rhs: int = 0
+    discrete: np.ndarray | None = None
+    discrete_names: tuple[str, ...] = ()
+
+    def __post_init__(self) -> None:
+        if self.discrete is None:
+            self.discrete = np.zeros((len(self.t), len(self.discrete_names)))
 
     @property
     def ok(self) -> bool:
@@ -102,6 +112,8 @@ class Result:
             return self.signals[name]
         if name in self.state_names:
             return self.states[:, self.state_names.index(name)]
+        if name in self.discrete_names:
+            return self.discrete[:, self.discrete_names.index(name)]
         raise KeyError(f"no signal {name!r}; available: t, {', '.join(self.signals)}")
 
 
@@ -111,12 +123,18 @@ class _Stop(Exception):
 
 def simulate(loop: ClosedLoop, t_final: float, *, t_start: float = 0.0, output_step: float = 0.01,
              solver: SolverOptions = SolverOptions(), x0: np.ndarray | None = None,
-             progress: Callable[[float], None] | None = None) -> Result:
+             z0: np.ndarray | None = None, progress: Callable[[float], None] | None = None) -> Result:
     """Integrate ``loop`` from ``t_start`` to ``t_final``, logging states every ``output_step``.
 
-    The solver restarts at every breakpoint the blocks declare (switches of piecewise inputs).
-    A run that fails (solver error, non-finite state, exception in a block) returns the grid
-    up to the last good step with ``status = "failed"`` and a message giving time and cause.
+    The solver restarts at every breakpoint the blocks declare (switches of piecewise inputs) and
+    at every sample instant, where the discrete states are updated (zero-order hold). A run that
+    fails (solver error, non-finite state, exception in a block) returns the grid up to the last
+    good step with ``status = "failed"`` and a message giving time and cause.
+
+    Backends: a loop whose blocks all have compiled kernels is fused into one compiled
+    right-hand side (:mod:`uwsnake.sim.fuse`); with ``method = "RK45"`` the compiled integrator
+    runs the whole simulation, with another method SciPy's solver is fed by the fused right-hand
+    side. ``backend = "python"`` (or a loop with Python-only blocks) evaluates the blocks one by one.
 
     Parameters
     ----------
@@ -126,8 +144,8 @@ def simulate(loop: ClosedLoop, t_final: float, *, t_start: float = 0.0, output_s
     output_step : float
         Spacing of the uniform output grid, s.
     solver : SolverOptions
-    x0 : ndarray, optional
-        Initial loop state (default: ``loop.initial_state()``).
+    x0, z0 : ndarray, optional
+        Initial continuous and discrete loop state (default: the loop's initial states).
     progress : callable, optional
         Called with the fraction done (0..1) after each solver step.
     """
@@ -135,35 +153,60 @@ def simulate(loop: ClosedLoop, t_final: float, *, t_start: float = 0.0, output_s
         raise ValueError(f"duration = {t_final - t_start!r}: must be > 0")
     if not (0 < output_step <= t_final - t_start):
         raise ValueError(f"output_step = {output_step!r}: must be > 0 and <= the duration")
-    if solver.backend != "python":
-        from . import fast
-        reason = fast.unsupported_reason(loop)
-        if solver.method != "RK45":
-            reason = f"solver.method = {solver.method!r} (the compiled backend implements RK45)"
-        if reason is None:
-            res = fast.simulate_fast(loop, t_final, t_start=t_start, output_step=output_step, solver=solver, x0=x0)
-            if progress is not None:
-                progress(1.0)
-            return res
-        if solver.backend == "compiled":
-            raise ValueError(f"solver.backend = 'compiled': not available for this run: {reason}")
     x = np.array(loop.initial_state() if x0 is None else x0, dtype=float)
-    names = loop.state_names
-    samples = set(loop.sample_times(t_start, t_final)) if getattr(loop, "sampled", False) else set()
+    z = np.array(loop.initial_discrete_state() if z0 is None else z0, dtype=float)
+    if x.shape != (len(loop.state_names),):
+        raise ValueError(f"x0 has shape {x.shape}: must be ({len(loop.state_names)},)")
+    if z.shape != (len(loop.discrete_state_names),):
+        raise ValueError(f"z0 has shape {z.shape}: must be ({len(loop.discrete_state_names)},)")
+    fused = None
+    if solver.backend != "python":
+        from . import fuse
+        reason = fuse.unfusable_reason(loop)
+        if reason is None:
+            fused = fuse.fuse(loop)
+            if solver.method == "RK45":
+                res = fused.simulate(t_final, t_start=t_start, output_step=output_step, solver=solver, x0=x, z0=z)
+                if progress is not None:
+                    progress(1.0)
+                return res
+        elif solver.backend == "compiled":
+            raise ValueError(f"solver.backend = 'compiled': not available for this run: {reason}")
+    if fused is not None:
+        rhs, upd = fused.rhs_function(), fused.update_function(t_start)
+    else:
+        rhs = (lambda t, y, zz: loop.derivatives(t, y, None, zz))
+        upd = (lambda t, y, zz: loop.update(t, y, None, zz, t0=t_start))
+    return _simulate_scipy(loop, rhs, upd, t_final, t_start=t_start, output_step=output_step, solver=solver,
+                           x=x, z=z, progress=progress)
+
+
+def output_grid(t_start: float, t_final: float, output_step: float) -> np.ndarray:
+    """The uniform output grid ``t_start + k output_step`` up to ``t_final`` (within rounding)."""
     n_out = int(math.floor((t_final - t_start) / output_step + 1e-9)) + 1
-    t_grid = t_start + output_step * np.arange(n_out)
+    return t_start + output_step * np.arange(n_out)
+
+
+def _simulate_scipy(loop, rhs, upd, t_final, *, t_start, output_step, solver, x, z, progress) -> Result:
+    """SciPy's ``OdeSolver`` over the segments between breakpoints and sample instants."""
+    names = loop.state_names
+    samples = set(loop.sample_times(t_start, t_final)) if loop.sampled else set()
+    t_grid = output_grid(t_start, t_final, output_step)
+    n_out = len(t_grid)
     X = np.empty((n_out, x.size))
+    Z = np.empty((n_out, z.size))
     X[0] = x
+    Z[0] = z
     filled = 1
     count = [0]
     last_t = [t_start]
 
-    def fun(t, y):
+    def fun(t, y, zz):
         count[0] += 1
         last_t[0] = t
         if count[0] > solver.max_evaluations:
             raise _Stop(_too_many(solver, t))
-        dy = loop.derivatives(t, y)
+        dy = rhs(t, y, zz)
         if not np.all(np.isfinite(dy)):
             raise _Stop(f"the derivative of {_bad(names, dy)} became non-finite at t = {t:.6g} s "
                         "(the state left the model's domain or overflowed)")
@@ -180,16 +223,24 @@ def simulate(loop: ClosedLoop, t_final: float, *, t_start: float = 0.0, output_s
             raise _Stop(f"initial state {_bad(names, x)} is not finite")
         for a, b in zip(bps[:-1], bps[1:]):
             if a in samples:                         # zero-order hold: discrete updates at sample instants
-                x = loop.update(a, x, t0=t_start)
+                z = np.asarray(upd(a, x, z), dtype=float)
                 if a == t_start:
-                    X[0] = x
+                    Z[0] = z
             # Inside a segment the blocks see times < b: a switch at b belongs to the next segment.
             b_minus = float(np.nextafter(b, -np.inf))
+            if x.size == 0:                          # a purely discrete loop: nothing to integrate
+                hi = filled
+                while hi < n_out and t_grid[hi] <= b + 1e-12:
+                    hi += 1
+                Z[filled:hi] = z
+                filled = hi
+                continue
 
-            def seg_fun(t, y, _b=b_minus):
-                return fun(t if t < _b else _b, y)
+            def seg_fun(t, y, _b=b_minus, _z=z):
+                return fun(t if t < _b else _b, y, _z)
 
             f0 = seg_fun(a, x)
+            count[0] -= 1                            # a check, not one of the solver's evaluations
             if not np.all(np.isfinite(f0)):
                 raise _Stop(f"solver {solver.method} failed at t = {a:.6g} s: the derivative of "
                             f"{_bad(names, f0)} is not finite, so no step can be chosen")
@@ -206,6 +257,7 @@ def simulate(loop: ClosedLoop, t_final: float, *, t_start: float = 0.0, output_s
                 if hi > filled:
                     dense = ode.dense_output()
                     X[filled:hi] = dense(t_grid[filled:hi]).T
+                    Z[filled:hi] = z
                     filled = hi
                 t_now = ode.t
                 if progress is not None:
@@ -220,9 +272,11 @@ def simulate(loop: ClosedLoop, t_final: float, *, t_start: float = 0.0, output_s
         errstate.__exit__(None, None, None)
     if status == "ok" and filled < n_out:      # grid point within rounding of t_final
         X[filled:] = x
+        Z[filled:] = z
         filled = n_out
     return Result(t=t_grid[:filled].copy(), states=X[:filled].copy(), state_names=names,
-                  status=status, message=message, n_rhs=count[0])
+                  status=status, message=message, n_rhs=count[0], discrete=Z[:filled].copy(),
+                  discrete_names=loop.discrete_state_names)
 
 
 def _too_many(solver: "SolverOptions", t: float) -> str:

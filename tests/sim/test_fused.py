@@ -1,4 +1,7 @@
-"""The compiled backend (uwsnake.sim.fast) against the reference NumPy path (uwsnake.sim.simulate)."""
+"""The fused compiled loop (uwsnake.sim.fuse: one generated right-hand side + the compiled
+Dormand–Prince integrator) against the block-by-block evaluation integrated by SciPy's RK45
+(``backend = "python"``) on the Chapter 2 loop; tests/sim/test_fused_stacks.py does the same for
+every built-in stack."""
 
 from __future__ import annotations
 
@@ -14,9 +17,8 @@ from uwsnake.gaits import (OffsetSchedule, SinusoidalGait, amplitude_profile,  #
                            joint_amplitude_complex, joint_amplitude_control_oriented)
 from uwsnake.models import ComplexModel, ControlOrientedModel, FluidModel  # noqa: E402
 from uwsnake.params import PRESETS  # noqa: E402
-from uwsnake.sim import ClosedLoop, SolverOptions, simulate  # noqa: E402
-from uwsnake.sim import fast  # noqa: E402
-from uwsnake.sim.fast import simulate_fast, supports  # noqa: E402
+from uwsnake.sim import AbstractBlock, ClosedLoop, SolverOptions, simulate  # noqa: E402
+from uwsnake.sim.fuse import fuse, unfusable_reason  # noqa: E402
 
 MODELS = ("complex", "control_oriented")
 # Case 2 of Table 2.4: θ_max = 20°, ω = 120°/s, δ = 40°.
@@ -52,8 +54,26 @@ def mean_speed(loop, result, t0=10.0, t1=40.0) -> float:
     return float(np.sum(0.5 * (v[1:] + v[:-1]) * np.diff(t)) / (t[-1] - t[0]))
 
 
-def rk45(tol: float) -> SolverOptions:
-    return SolverOptions(method="RK45", rtol=tol, atol=tol)
+def rk45(tol: float, **kw) -> SolverOptions:
+    return SolverOptions(method="RK45", rtol=tol, atol=tol, **kw)
+
+
+def simulate_fast(loop, t_final, *, solver=rk45(1e-5), **kw):
+    """The fused compiled loop through the public entry point (``backend = "compiled"``)."""
+    opts = SolverOptions(method=solver.method, rtol=solver.rtol, atol=solver.atol, max_step=solver.max_step,
+                         backend="compiled")
+    return simulate(loop, t_final, solver=opts, **kw)
+
+
+def simulate_blocks(loop, t_final, *, solver=rk45(1e-5), **kw):
+    """The block-by-block evaluation with SciPy's solver (the reference)."""
+    opts = SolverOptions(method=solver.method, rtol=solver.rtol, atol=solver.atol, max_step=solver.max_step,
+                         backend="python")
+    return simulate(loop, t_final, solver=opts, **kw)
+
+
+def supports(loop) -> bool:
+    return unfusable_reason(loop) is None
 
 
 # ----------------------------------------------------------------------------- right-hand side
@@ -71,7 +91,7 @@ def test_complex_rhs_matches_blocks(fluid):
     for t in (0.3, 2.7, 4.9):
         x = loop.initial_state() + rng.normal(scale=0.5, size=loop.initial_state().size)
         ref = loop.derivatives(t, x)
-        got = fast._compiled_derivatives(loop, t, x)
+        got = fuse(loop).derivatives(t, x)
         np.testing.assert_allclose(got, ref, rtol=1e-11, atol=1e-11 * np.abs(ref).max())
 
 
@@ -83,7 +103,7 @@ def test_rhs_matches_blocks_any_n(n_links):
         loop = make_loop(kind, params=params, current=CURRENT, profile="eel_like")
         x = loop.initial_state() + rng.normal(scale=0.3, size=loop.initial_state().size)
         ref = loop.derivatives(1.1, x)
-        np.testing.assert_allclose(fast._compiled_derivatives(loop, 1.1, x), ref,
+        np.testing.assert_allclose(fuse(loop).derivatives(1.1, x), ref,
                                    rtol=1e-11, atol=1e-11 * np.abs(ref).max())
 
 
@@ -109,11 +129,11 @@ def test_trajectory_agrees_with_reference_at_tight_tolerance(case):
     about 450 steps × 1e-9 ≈ 5e-7 here, so 1e-6 bounds the difference of the two paths.
     Without offset switches both take the same steps (same step control), so they agree to
     rounding; at a switch they differ by O(tol), because the reference's last stage before
-    the switch sees the next offset value (see uwsnake.sim.fast).
+    the switch sees the next offset value.
     """
     kind, profile, current, switches = case
     loop = make_loop(kind, profile=profile, current=current, switches=switches)
-    ref = simulate(loop, 10.0, solver=rk45(1e-9))
+    ref = simulate_blocks(loop, 10.0, solver=rk45(1e-9))
     got = simulate_fast(loop, 10.0, solver=rk45(1e-9))
     assert ref.ok and got.ok, (ref.message, got.message)
     assert got.state_names == ref.state_names
@@ -137,7 +157,7 @@ def test_mean_speed_agrees_at_thesis_tolerance(kind, variant):
         loop = make_loop(kind)
     else:
         loop = make_loop(kind, profile="eel_like", current=CURRENT, switches=((25.0, 30.0, 1 / 6),))
-    ref = simulate(loop, 40.0, solver=rk45(1e-5))
+    ref = simulate_blocks(loop, 40.0, solver=rk45(1e-5))
     got = simulate_fast(loop, 40.0, solver=rk45(1e-5))
     assert ref.ok and got.ok
     v_ref, v_fast = mean_speed(loop, ref), mean_speed(loop, got)
@@ -152,7 +172,7 @@ def test_grid_with_offset_start_and_uneven_step():
     x0 = loop.initial_state()
     x0[loop.state_names.index("plant.theta")] = 0.4
     kw = dict(t_start=1.0, output_step=0.07, solver=rk45(1e-8), x0=x0)
-    ref = simulate(loop, 3.333, **kw)
+    ref = simulate_blocks(loop, 3.333, **kw)
     got = simulate_fast(loop, 3.333, **kw)
     np.testing.assert_array_equal(got.t, ref.t)
     np.testing.assert_allclose(got.states, ref.states, rtol=0, atol=1e-6)
@@ -161,7 +181,7 @@ def test_grid_with_offset_start_and_uneven_step():
 def test_max_step_is_honoured():
     loop = make_loop("complex")
     got = simulate_fast(loop, 2.0, solver=SolverOptions(method="RK45", rtol=1e-5, atol=1e-5, max_step=0.01))
-    ref = simulate(loop, 2.0, solver=SolverOptions(method="RK45", rtol=1e-5, atol=1e-5, max_step=0.01))
+    ref = simulate_blocks(loop, 2.0, solver=SolverOptions(method="RK45", rtol=1e-5, atol=1e-5, max_step=0.01))
     assert got.n_rhs == ref.n_rhs >= 6 * 200
     np.testing.assert_allclose(got.states, ref.states, rtol=0, atol=1e-10)
 
@@ -185,7 +205,7 @@ def _drifting_loop():
 def test_overflowing_state_fails_with_time_like_reference():
     loop, x0 = _drifting_loop()
     got = simulate_fast(loop, 20.0, solver=rk45(1e-5), x0=x0)
-    ref = simulate(loop, 20.0, solver=rk45(1e-5), x0=x0)
+    ref = simulate_blocks(loop, 20.0, solver=rk45(1e-5), x0=x0)
     assert got.status == ref.status == "failed"
     assert got.message == ref.message
     assert "plant.p_x = inf became non-finite at t = 9." in got.message
@@ -199,7 +219,7 @@ def test_step_size_below_time_resolution_fails_like_reference():
     loop = make_loop("complex")
     kw = dict(t_start=1e17, output_step=64.0, solver=rk45(1e-5))
     got = simulate_fast(loop, 1e17 + 1024.0, **kw)
-    ref = simulate(loop, 1e17 + 1024.0, **kw)
+    ref = simulate_blocks(loop, 1e17 + 1024.0, **kw)
     assert got.status == ref.status == "failed"
     assert got.message == ref.message
     assert "failed at t = 1e+17 s" in got.message and "step size" in got.message
@@ -216,7 +236,7 @@ def test_non_finite_derivative_at_start_fails_with_time():
     assert got.status == "failed"
     assert "t = 0 s" in got.message and "non-finite" in got.message
     assert len(got.t) == 1
-    ref = simulate(loop, 5.0, solver=SolverOptions("RK45", rtol=1e-5, atol=1e-5, backend="python"), x0=x0)
+    ref = simulate_blocks(loop, 5.0, solver=SolverOptions("RK45", rtol=1e-5, atol=1e-5, backend="python"), x0=x0)
     assert ref.status == "failed" and "t = 0 s" in ref.message and "non-finite" in ref.message
 
 
@@ -225,7 +245,7 @@ def test_non_finite_initial_state():
     x0 = loop.initial_state()
     x0[3] = np.nan
     got = simulate_fast(loop, 1.0, solver=rk45(1e-5), x0=x0)
-    ref = simulate(loop, 1.0, solver=rk45(1e-5), x0=x0)
+    ref = simulate_blocks(loop, 1.0, solver=rk45(1e-5), x0=x0)
     assert got.status == ref.status == "failed"
     assert got.message == ref.message
     assert got.n_rhs == 0 and len(got.t) == 1
@@ -239,40 +259,52 @@ def test_supports_the_standard_loops():
     assert supports(make_loop("complex", params=PRESETS["mamba"].with_(n_links=4)))
 
 
-class _MyModel(ComplexModel):
-    pass
+class _PythonGait(AbstractBlock):
+    """Lateral undulation written in Python (a user prototyping a block): no kernel to fuse."""
+
+    name = "gait"
+    output_names = ("phi_ref", "dphi_ref", "ddphi_ref")
+    feedthrough = False
+
+    def __init__(self, n_joints: int) -> None:
+        self.phase = DELTA * np.arange(n_joints)
+
+    def outputs(self, t, x, u):
+        arg = OMEGA * t + self.phase
+        return {"phi_ref": 0.2 * np.sin(arg), "dphi_ref": 0.2 * OMEGA * np.cos(arg),
+                "ddphi_ref": -0.2 * OMEGA ** 2 * np.sin(arg)}
 
 
-def test_rejects_other_loops():
+def test_any_composition_of_kernel_blocks_fuses():
+    """The fused loop is built from the diagram, not recognised as one known stack: a controller
+    that believes in other parameters than the plant has (model mismatch) fuses too, and agrees with
+    the block-by-block evaluation."""
     p = PRESETS["mamba"]
     gait = SinusoidalGait(0.2, amplitude_profile("lateral_undulation", p.n_links), OMEGA, DELTA)
-    # a subclass may change the equations
-    m = _MyModel(p)
-    assert not supports(ClosedLoop([gait, FeedbackLinearizingJointController(m), m]))
-    # the controller believes in other parameters than the plant has (model mismatch)
     plant, believed = ComplexModel(p), ComplexModel(p.with_(link_mass=2.0))
-    assert "different model" in fast.unsupported_reason(
-        ClosedLoop([gait, FeedbackLinearizingJointController(believed), plant]))
-    # ... or another current
+    loop = ClosedLoop([gait, FeedbackLinearizingJointController(believed), plant])
+    assert supports(loop)
+    got, ref = simulate_fast(loop, 3.0, solver=rk45(1e-9)), simulate_blocks(loop, 3.0, solver=rk45(1e-9))
+    np.testing.assert_allclose(got.states, ref.states, rtol=0, atol=1e-8)
     plant, believed = ControlOrientedModel(p, current=(0.1, 0.0)), ControlOrientedModel(p)
-    assert not supports(ClosedLoop([gait, FeedbackLinearizingJointController(believed), plant]))
-    # an equal copy is fine
-    plant, believed = ControlOrientedModel(p, current=(0.1, 0.0)), ControlOrientedModel(p, current=(0.1, 0.0))
     assert supports(ClosedLoop([gait, FeedbackLinearizingJointController(believed), plant]))
-    # the profile must fit the plant
-    m = ComplexModel(p.with_(n_links=5))
-    assert not supports(ClosedLoop([gait, FeedbackLinearizingJointController(m), m]))
+
+
+def test_python_only_blocks_run_block_by_block():
+    p = PRESETS["mamba"]
+    gait = _PythonGait(p.n_links - 1)
+    m = ComplexModel(p)
+    loop = ClosedLoop([gait, FeedbackLinearizingJointController(m), m])
+    assert "has no compiled kernel" in unfusable_reason(loop)
+    res = simulate(loop, 1.0, solver=rk45(1e-5))              # auto: falls back to the blocks
+    assert res.ok
+    with pytest.raises(ValueError, match="not available for this run"):
+        simulate_fast(loop, 1.0)
     assert not supports(object())
 
 
-def test_unsupported_inputs_raise():
+def test_bad_inputs_raise():
     loop = make_loop("complex")
-    with pytest.raises(ValueError, match="solver.method = 'LSODA'"):
-        simulate_fast(loop, 1.0, solver=SolverOptions(method="LSODA"))
-    m = _MyModel(PRESETS["mamba"])
-    bad = ClosedLoop([loop.blocks[0], FeedbackLinearizingJointController(m), m])
-    with pytest.raises(ValueError, match="cannot run this loop"):
-        simulate_fast(bad, 1.0)
     with pytest.raises(ValueError, match="duration"):
         simulate_fast(loop, 0.0)
     with pytest.raises(ValueError, match="output_step"):

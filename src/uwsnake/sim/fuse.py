@@ -1,0 +1,619 @@
+"""Fuse a diagram of kernel blocks into one compiled right-hand side (DESIGN.md §3, "A diagram compiles").
+
+A :class:`~uwsnake.sim.blocks.ClosedLoop` knows its evaluation order and, when every block
+declares its output shapes, every port size. :func:`fuse` turns that into Python source for one
+module of compiled functions and imports it (the file is written once to the cache directory, so
+numba's cache keeps the machine code across processes):
+
+``signals(t, x, z, p, ext, s, g)``
+    every block's outputs in evaluation order into the signal buffer ``s`` (external inputs of a
+    sub-diagram first, then each block's outputs, contiguous); ``g`` is scratch where each
+    block's inputs are gathered before its kernel is called.
+``rhs(t, x, z, p, ext, s, g, dx)``
+    ``signals`` then every stateful block's derivative kernel: the fused right-hand side.
+``update(t, x, z, p, ext, s, g, due)``
+    the discrete updates of the sampled blocks flagged in ``due``, in evaluation order, each
+    seeing the signals as updated so far (a sampled controller reads the sample its sampled
+    sensor took at the same instant); ``z`` is updated in place.
+``log_grid(t, X, Z, p, ext, idx, S)``
+    ``signals`` on every row of an output grid, the columns ``idx`` kept: logging from the kernels.
+``integrate(...)``
+    (closed loops only) the compiled Dormand–Prince 5(4) integrator: SciPy's ``RK45`` step
+    control, error norm and dense output (the same step sequence as the SciPy path up to
+    rounding), restarted at every breakpoint, with the discrete updates applied at the sample
+    instants inside the compiled loop — the solver never hands control back to Python.
+
+``p`` is the concatenation of the blocks' parameter vectors. The generated source depends only on
+the structure (block kinds, port sizes), not on parameter values, so runs that differ only in
+parameters share one compiled module.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from scipy.integrate import RK45
+
+from .blocks import ClosedLoop
+from .kernel import (KernelBlock, NUMBA_AVAILABLE, compile_source, function_reference, package_fingerprint,
+                     shape_size)
+
+__all__ = ["fuse", "unfusable_reason", "FusedLoop", "Layout", "diagram_source"]
+
+
+def unfusable_reason(loop: ClosedLoop) -> str | None:
+    """Why ``loop`` cannot be fused into compiled code (``None`` when it can)."""
+    if not NUMBA_AVAILABLE:
+        return "numba is not installed"
+    if not isinstance(loop, ClosedLoop):
+        return f"not a ClosedLoop but {type(loop).__name__}"
+    for b in loop.blocks:
+        if not isinstance(b, KernelBlock):
+            return f"block {b.name!r} ({type(b).__name__}) has no compiled kernel"
+        reason = b.unfusable_reason()
+        if reason is not None:
+            return f"block {b.name!r}: {reason}"
+    if loop.signal_shapes is None:
+        return "a block does not declare its output shapes"
+    return None
+
+
+@dataclass(frozen=True)
+class Layout:
+    """Where everything of a diagram sits in the flat arrays of the fused functions."""
+
+    signals: dict[str, tuple[int, int]]        # name -> (offset, size) in s
+    n_signals: int
+    n_gather: int
+    params: dict[str, tuple[int, int]]         # block -> (offset, size) in p
+    n_ext: int
+
+
+def _ref(fn, alias: str, imports: list[str]) -> str:
+    mod, name = function_reference(fn)
+    if mod.startswith("uwsnake_"):             # a generated kernel module in the cache directory
+        imports.append(f"{alias} = cached_module({mod!r}).{name}")
+    else:
+        imports.append(f"from {mod} import {name} as {alias}")
+    return alias
+
+
+def diagram_source(loop: ClosedLoop, prefix: str = "", *, imports: list[str] | None = None
+                   ) -> tuple[list[str], Layout, np.ndarray]:
+    """Source lines of the fused functions of ``loop`` (names start with ``prefix``), their layout,
+    and the parameter vector. ``imports`` collects the import lines of the kernels."""
+    imports = [] if imports is None else imports
+    shapes = loop.signal_shapes
+    sig: dict[str, tuple[int, int]] = {}
+    off = 0
+    for s in loop.input_names:
+        n = shape_size(shapes[s])
+        sig[s] = (off, n)
+        off += n
+    n_ext = off
+    for b in loop.order:
+        for s in b.output_names:
+            n = shape_size(shapes[s])
+            sig[s] = (off, n)
+            off += n
+    n_sig = off
+    gath: dict[str, tuple[int, int]] = {}
+    goff = 0
+    for b in loop.blocks:
+        n = sum(sig[s][1] for s in b.input_names)
+        gath[b.name] = (goff, n)
+        goff += n
+    kernels = {b.name: b.compiled() for b in loop.blocks}
+    params: dict[str, tuple[int, int]] = {}
+    poff = 0
+    for b in loop.blocks:
+        n = kernels[b.name].params.size
+        params[b.name] = (poff, n)
+        poff += n
+    p = np.concatenate([kernels[b.name].params for b in loop.blocks]) if loop.blocks else np.zeros(0)
+    P = prefix
+    idx = {b.name: i for i, b in enumerate(loop.blocks)}
+
+    def args(b, out: str) -> str:
+        xs, zs = loop.state_slice(b.name), loop.discrete_slice(b.name)
+        ga, gn = gath[b.name]
+        pa, pn = params[b.name]
+        return (f"t, x[{xs.start}:{xs.stop}], z[{zs.start}:{zs.stop}], g[{ga}:{ga + gn}], "
+                f"p[{pa}:{pa + pn}], {out}")
+
+    def gather(b, available: set[str] | None) -> list[str]:
+        lines, ga = [], gath[b.name][0]
+        for s in b.input_names:
+            so, sn = sig[s]
+            if available is None or s in available:
+                lines.append(f"    g[{ga}:{ga + sn}] = s[{so}:{so + sn}]")
+            ga += sn
+        return lines
+
+    src: list[str] = []
+    src += ["@njit", f"def {P}signals(t, x, z, p, ext, s, g):"]
+    if n_ext:
+        src.append(f"    s[0:{n_ext}] = ext[0:{n_ext}]")
+    available = set(loop.input_names)
+    for b in loop.order:
+        k = kernels[b.name]
+        f = _ref(k.outputs, f"{P}b{idx[b.name]}_out", imports)
+        src.append(f"    # {b.name}: {type(b).__name__}")
+        src += gather(b, available)
+        so = sig[b.output_names[0]][0] if b.output_names else 0
+        sn = sum(sig[s][1] for s in b.output_names)
+        src.append(f"    {f}({args(b, f's[{so}:{so + sn}]')})")
+        available.update(b.output_names)
+    src.append("    return")
+    src += ["", "", "@njit", f"def {P}rhs(t, x, z, p, ext, s, g, dx):", f"    {P}signals(t, x, z, p, ext, s, g)"]
+    for b in loop.blocks:
+        if not b.state_names:
+            continue
+        k = kernels[b.name]
+        if k.derivatives is None:
+            raise ValueError(f"block {b.name!r} has states but its kernel has no derivatives function")
+        f = _ref(k.derivatives, f"{P}b{idx[b.name]}_der", imports)
+        xs = loop.state_slice(b.name)
+        src += gather(b, None)
+        src.append(f"    {f}({args(b, f'dx[{xs.start}:{xs.stop}]')})")
+    src.append("    return")
+    src += ["", "", "@njit", f"def {P}update(t, x, z, p, ext, s, g, due):"]
+    for i, b in enumerate(loop.sampled_blocks):
+        k = kernels[b.name]
+        if b.discrete_state_names and k.update is None:
+            raise ValueError(f"block {b.name!r} has discrete states but its kernel has no update function")
+        if not b.discrete_state_names:
+            continue
+        f = _ref(k.update, f"{P}b{idx[b.name]}_upd", imports)
+        zs = loop.discrete_slice(b.name)
+        src += [f"    if due[{i}]:", f"        {P}signals(t, x, z, p, ext, s, g)"]
+        src += ["    " + line for line in gather(b, None)]
+        src += [f"        zn = z[{zs.start}:{zs.stop}].copy()",
+                f"        {f}({args(b, 'zn')})",
+                f"        z[{zs.start}:{zs.stop}] = zn"]
+    src.append("    return")
+    src += ["", "", "@njit", f"def {P}log_grid(t, X, Z, p, ext, idx, S):",
+            f"    s = np.empty({max(n_sig, 1)})", f"    g = np.empty({max(goff, 1)})",
+            "    for r in range(X.shape[0]):",
+            f"        {P}signals(t[r], X[r], Z[r], p, ext, s, g)",
+            "        for c in range(idx.shape[0]):",
+            "            S[r, c] = s[idx[c]]",
+            "    return"]
+    return src, Layout(sig, n_sig, goff, params, n_ext), p
+
+
+_HEADER = '''"""Generated by uwsnake.sim.fuse for loop {name!r} (do not edit; regenerated when the code changes).
+
+Blocks (evaluation order): {blocks}
+Package fingerprint: {fingerprint}
+"""
+import math
+import numpy as np
+from uwsnake.sim.kernel import njit, cached_module
+from uwsnake.sim.fuse import RK_C, RK_A, RK_B, RK_E, RK_P
+'''
+
+RK_C = np.ascontiguousarray(RK45.C, dtype=np.float64)
+RK_A = np.ascontiguousarray(RK45.A, dtype=np.float64)
+RK_B = np.ascontiguousarray(RK45.B, dtype=np.float64)
+RK_E = np.ascontiguousarray(RK45.E, dtype=np.float64)
+RK_P = np.ascontiguousarray(RK45.P, dtype=np.float64)
+
+# The compiled integrator (one per fused module: it calls that module's rhs and update).
+_INTEGRATOR = '''
+
+@njit
+def _rms(v, scale):
+    acc = 0.0
+    for i in range(v.shape[0]):
+        q = v[i] / scale[i]
+        acc += q * q
+    return math.sqrt(acc) / math.sqrt(v.shape[0])
+
+
+@njit
+def _pymin(a, b):
+    return b if b < a else a
+
+
+@njit
+def _pymax(a, b):
+    return b if b > a else a
+
+
+@njit
+def _finite(v):
+    for i in range(v.shape[0]):
+        if not math.isfinite(v[i]):
+            return False
+    return True
+
+
+@njit
+def _f(t, bm, y, z, p, ext, s, g, out):
+    rhs(t if t < bm else bm, y, z, p, ext, s, g, out)
+
+
+@njit
+def integrate(x0, z, p, ext, seg_t, seg_due, due_table, t_grid, X, Z, rtol, atol, max_step, max_rhs, info, y_last):
+    """Dormand-Prince 5(4) over the segments [seg_t[i], seg_t[i+1]] with SciPy-RK45 step control.
+
+    Discrete updates (row seg_due[i] of due_table) at segment starts that are sample instants.
+    Fills X, Z on t_grid; info = [filled, t reached, n_rhs, status]. Returns the status:
+    0 ok, 1 step too small, 2 non-finite state, 3 non-finite derivative, 4 too many evaluations.
+    """
+    n = x0.shape[0]
+    n_out = t_grid.shape[0]
+    s = np.empty(NS)
+    g = np.empty(NG)
+    K = np.empty((7, n))
+    y = x0.copy()
+    y_new = np.empty(n)
+    f = np.empty(n)
+    ytmp = np.empty(n)
+    scale = np.empty(n)
+    err = np.empty(n)
+    Q = np.empty((n, 4))
+    n_rhs = 0
+    filled = 1
+    t = seg_t[0]
+    info[0] = 1.0
+    info[1] = t
+    info[2] = 0.0
+    info[3] = 0.0
+    for seg in range(seg_t.shape[0] - 1):
+        a = seg_t[seg]
+        b = seg_t[seg + 1]
+        bm = np.nextafter(b, -np.inf)
+        if seg_due[seg] >= 0:
+            update(a, y, z, p, ext, s, g, due_table[seg_due[seg]])
+            if seg == 0:
+                for i in range(z.shape[0]):
+                    Z[0, i] = z[i]
+        t = a
+        if n == 0:
+            while filled < n_out and t_grid[filled] <= b + 1e-12:
+                for i in range(z.shape[0]):
+                    Z[filled, i] = z[i]
+                filled += 1
+            info[0] = filled
+            info[1] = b
+            continue
+        _f(t, bm, y, z, p, ext, s, g, f)
+        n_rhs += 1
+        if not _finite(f):
+            info[0] = filled
+            info[1] = t
+            info[2] = n_rhs
+            info[3] = 3
+            return 3
+        interval = abs(b - a)
+        for i in range(n):
+            scale[i] = atol + abs(y[i]) * rtol
+        d0 = _rms(y, scale)
+        d1 = _rms(f, scale)
+        if d0 < 1e-5 or d1 < 1e-5:
+            h0 = 1e-6
+        else:
+            h0 = 0.01 * d0 / d1
+        h0 = _pymin(h0, interval)
+        for i in range(n):
+            ytmp[i] = y[i] + h0 * f[i]
+        _f(t + h0, bm, ytmp, z, p, ext, s, g, y_new)
+        n_rhs += 1
+        for i in range(n):
+            err[i] = y_new[i] - f[i]
+        d2 = _rms(err, scale) / h0
+        if d1 <= 1e-15 and d2 <= 1e-15:
+            h1 = max(1e-6, h0 * 1e-3)
+        else:
+            h1 = (0.01 / _pymax(d1, d2)) ** (1.0 / 5.0)
+        h_abs = _pymin(_pymin(_pymin(100.0 * h0, h1), interval), max_step)
+        if not math.isfinite(h_abs):
+            info[0] = filled
+            info[1] = t
+            info[2] = n_rhs
+            info[3] = 3
+            return 3
+        while t != b:
+            min_step = 10.0 * abs(np.nextafter(t, np.inf) - t)
+            if h_abs > max_step:
+                h_abs = max_step
+            elif h_abs < min_step:
+                h_abs = min_step
+            step_accepted = False
+            step_rejected = False
+            t_new = t
+            h = 0.0
+            while not step_accepted:
+                if not (h_abs >= min_step):
+                    info[0] = filled
+                    info[1] = t
+                    info[2] = n_rhs
+                    info[3] = 1
+                    return 1
+                if n_rhs > max_rhs:
+                    info[0] = filled
+                    info[1] = t
+                    info[2] = n_rhs
+                    info[3] = 4
+                    return 4
+                h = h_abs
+                t_new = t + h
+                if t_new - b > 0.0:
+                    t_new = b
+                h = t_new - t
+                h_abs = abs(h)
+                for i in range(n):
+                    K[0, i] = f[i]
+                for st in range(1, 6):
+                    for i in range(n):
+                        acc = 0.0
+                        for j in range(st):
+                            acc += K[j, i] * RK_A[st, j]
+                        ytmp[i] = y[i] + acc * h
+                    _f(t + RK_C[st] * h, bm, ytmp, z, p, ext, s, g, K[st])
+                for i in range(n):
+                    acc = 0.0
+                    for j in range(6):
+                        acc += K[j, i] * RK_B[j]
+                    y_new[i] = y[i] + h * acc
+                _f(t + h, bm, y_new, z, p, ext, s, g, K[6])
+                n_rhs += 6
+                acc2 = 0.0
+                for i in range(n):
+                    e = 0.0
+                    for j in range(7):
+                        e += K[j, i] * RK_E[j]
+                    sc = atol + max(abs(y[i]), abs(y_new[i])) * rtol
+                    q = e * h / sc
+                    acc2 += q * q
+                error_norm = math.sqrt(acc2) / math.sqrt(n)
+                if not math.isfinite(error_norm):
+                    info[0] = filled
+                    info[1] = t
+                    info[2] = n_rhs
+                    info[3] = 3
+                    return 3
+                if error_norm < 1.0:
+                    if error_norm == 0.0:
+                        factor = 10.0
+                    else:
+                        factor = min(10.0, 0.9 * error_norm ** (-1.0 / 5.0))
+                    if step_rejected:
+                        factor = min(1.0, factor)
+                    h_abs *= factor
+                    step_accepted = True
+                else:
+                    factor = 0.9 * error_norm ** (-1.0 / 5.0)
+                    if not (factor > 0.2):
+                        factor = 0.2
+                    h_abs *= factor
+                    step_rejected = True
+            if not _finite(y_new):
+                for i in range(n):
+                    y_last[i] = y_new[i]
+                info[0] = filled
+                info[1] = t_new
+                info[2] = n_rhs
+                info[3] = 2
+                return 2
+            hi = filled
+            while hi < n_out and t_grid[hi] <= t_new + 1e-12:
+                hi += 1
+            if hi > filled:
+                for i in range(n):
+                    for c in range(4):
+                        acc = 0.0
+                        for j in range(7):
+                            acc += K[j, i] * RK_P[j, c]
+                        Q[i, c] = acc
+                for gi in range(filled, hi):
+                    xx = (t_grid[gi] - t) / h
+                    x2 = xx * xx
+                    x3 = x2 * xx
+                    x4 = x3 * xx
+                    for i in range(n):
+                        X[gi, i] = y[i] + h * (Q[i, 0] * xx + Q[i, 1] * x2 + Q[i, 2] * x3 + Q[i, 3] * x4)
+                    for i in range(z.shape[0]):
+                        Z[gi, i] = z[i]
+                filled = hi
+            for i in range(n):
+                y[i] = y_new[i]
+                f[i] = K[6, i]
+            t = t_new
+            info[0] = filled
+            info[1] = t
+            info[2] = n_rhs
+    for gi in range(filled, n_out):
+        for i in range(n):
+            X[gi, i] = y[i]
+        for i in range(z.shape[0]):
+            Z[gi, i] = z[i]
+    info[0] = n_out
+    info[1] = t
+    info[2] = n_rhs
+    info[3] = 0
+    return 0
+'''
+
+_STATUS_MESSAGES = {1: "step", 2: "state", 3: "rhs", 4: "budget"}
+
+
+class FusedLoop:
+    """A closed loop compiled into one module (see the module docstring).
+
+    Attributes
+    ----------
+    loop : ClosedLoop
+    module
+        The generated module (``signals``, ``rhs``, ``update``, ``log_grid``, ``integrate``).
+    params : ndarray
+        The concatenated parameter vector ``p``.
+    layout : Layout
+    source : str
+        The generated source.
+    """
+
+    def __init__(self, loop: ClosedLoop) -> None:
+        reason = unfusable_reason(loop)
+        if reason is not None:
+            raise ValueError(f"cannot fuse loop {loop.name!r}: {reason}")
+        if loop.input_names:
+            raise ValueError(f"cannot fuse loop {loop.name!r}: it has external inputs {loop.input_names}")
+        self.loop = loop
+        imports: list[str] = []
+        body, self.layout, self.params = diagram_source(loop, imports=imports)
+        head = _HEADER.format(name=loop.name, blocks=", ".join(f"{b.name} ({type(b).__name__})" for b in loop.order),
+                              fingerprint=package_fingerprint())
+        consts = [f"NS = {max(self.layout.n_signals, 1)}", f"NG = {max(self.layout.n_gather, 1)}"]
+        self.source = "\n".join([head, *dict.fromkeys(imports), "", *consts, "", "", *body, _INTEGRATOR])
+        self.module = compile_source(self.source, prefix="loop")
+        self._ext = np.zeros(1)
+        self._s = np.empty(max(self.layout.n_signals, 1))
+        self._g = np.empty(max(self.layout.n_gather, 1))
+        skip = {"plant_state"}
+        self.logged = tuple(name for name in self.layout.signals if name not in skip)
+        self._log_idx = np.array([self.layout.signals[n][0] + i for n in self.logged
+                                  for i in range(self.layout.signals[n][1])], dtype=np.int64)
+
+    # ------------------------------------------------------------------ evaluation
+    def derivatives(self, t: float, x, z=None) -> np.ndarray:
+        """The fused right-hand side at (t, x, z)."""
+        x = np.ascontiguousarray(x, dtype=np.float64)
+        z = self._zarr(z)
+        dx = np.empty(x.size)
+        self.module.rhs(float(t), x, z, self.params, self._ext, self._s, self._g, dx)
+        return dx
+
+    def signals(self, t: float, x, z=None) -> dict[str, Any]:
+        """Every signal at (t, x, z) from the fused ``signals`` (scalars as float, vectors as arrays)."""
+        x = np.ascontiguousarray(x, dtype=np.float64)
+        self.module.signals(float(t), x, self._zarr(z), self.params, self._ext, self._s, self._g)
+        shapes = self.loop.signal_shapes
+        out = {}
+        for name, (o, n) in self.layout.signals.items():
+            out[name] = self._s[o:o + n].reshape(shapes[name]).copy() if shapes[name] else float(self._s[o])
+        return out
+
+    def _zarr(self, z) -> np.ndarray:
+        if z is None:
+            z = self.loop.initial_discrete_state()
+        return np.array(z, dtype=np.float64)
+
+    def rhs_function(self):
+        """``f(t, y, z) -> dy`` for SciPy's solvers (the fused compiled right-hand side)."""
+        rhs, p, ext, s, g = self.module.rhs, self.params, self._ext, self._s, self._g
+
+        def f(t, y, z):
+            dx = np.empty(y.size)
+            rhs(float(t), np.ascontiguousarray(y, dtype=np.float64), z, p, ext, s, g, dx)
+            return dx
+        return f
+
+    def update_function(self, t0: float):
+        """``u(t, x, z) -> z_new``: the compiled discrete updates of the blocks due at t."""
+        upd, p, ext, s, g, loop = self.module.update, self.params, self._ext, self._s, self._g, self.loop
+
+        def u(t, x, z):
+            z = np.array(z, dtype=np.float64)
+            upd(float(t), np.ascontiguousarray(x, dtype=np.float64), z, p, ext, s, g,
+                np.array(loop.due(t, t0), dtype=np.bool_))
+            return z
+        return u
+
+    def log(self, t, X, Z) -> dict[str, np.ndarray]:
+        """The logged block signals on a grid: name -> array (T,) or (T, k), from ``log_grid``.
+
+        Rows after a row whose evaluation raises are NaN (a failed run keeps what it computed)."""
+        t = np.ascontiguousarray(t, dtype=np.float64)
+        X = np.ascontiguousarray(X, dtype=np.float64)
+        Z = np.ascontiguousarray(Z, dtype=np.float64).reshape(len(t), -1)
+        S = np.full((len(t), len(self._log_idx)), np.nan)
+        try:
+            self.module.log_grid(t, X, Z, self.params, self._ext, self._log_idx, S)
+        except Exception:                      # a kernel raised: log row by row up to the failure
+            for r in range(len(t)):
+                try:
+                    self.module.log_grid(t[r:r + 1], X[r:r + 1], Z[r:r + 1], self.params, self._ext,
+                                         self._log_idx, S[r:r + 1])
+                except Exception:
+                    S[r:] = np.nan
+                    break
+        out, c = {}, 0
+        shapes = self.loop.signal_shapes
+        for name in self.logged:
+            n = self.layout.signals[name][1]
+            out[name] = S[:, c] if not shapes[name] else S[:, c:c + n]
+            c += n
+        return out
+
+    # ------------------------------------------------------------------ simulation
+    def simulate(self, t_final: float, *, t_start: float = 0.0, output_step: float = 0.01, solver=None,
+                 x0=None, z0=None):
+        """Integrate with the compiled RK45 (same contract as :func:`uwsnake.sim.simulate`)."""
+        from .simulate import Result, SolverOptions, _bad, _too_many, output_grid
+        solver = SolverOptions() if solver is None else solver
+        loop = self.loop
+        names = loop.state_names
+        x = np.array(loop.initial_state() if x0 is None else x0, dtype=np.float64)
+        z = np.array(loop.initial_discrete_state() if z0 is None else z0, dtype=np.float64)
+        t_grid = output_grid(t_start, t_final, output_step)
+        n_out = len(t_grid)
+        X = np.empty((n_out, x.size))
+        Z = np.empty((n_out, z.size))
+        X[0] = x
+        Z[0] = z
+        if not np.all(np.isfinite(x)):
+            return Result(t=t_grid[:1].copy(), states=X[:1].copy(), state_names=names, status="failed",
+                          message=f"initial state {_bad(names, x)} is not finite", n_rhs=0,
+                          discrete=Z[:1].copy(), discrete_names=loop.discrete_state_names)
+        samples = loop.sample_times(t_start, t_final) if loop.sampled else []
+        bps = sorted({float(t_start), float(t_final), *map(float, loop.breakpoints(t_start, t_final)), *samples})
+        seg_t = np.asarray(bps, dtype=np.float64)
+        sample_set = {s: i for i, s in enumerate(samples)}
+        n_sampled = max(len(loop.sampled_blocks), 1)
+        due_table = np.zeros((max(len(samples), 1), n_sampled), dtype=np.bool_)
+        for s, i in sample_set.items():
+            due_table[i, :len(loop.sampled_blocks)] = loop.due(s, t_start)
+        seg_due = np.array([sample_set.get(a, -1) for a in bps[:-1]], dtype=np.int64)
+        rtol = max(float(solver.rtol), 100 * np.finfo(float).eps)
+        info = np.zeros(4)
+        y_last = np.zeros(x.size)
+        status, message = "ok", ""
+        try:
+            code = self.module.integrate(x, z, self.params, self._ext, seg_t, seg_due, due_table, t_grid, X, Z,
+                                         rtol, float(solver.atol), float(solver.max_step),
+                                         int(solver.max_evaluations), info, y_last)
+        except Exception as exc:               # a kernel raised (an input outside its domain)
+            code = -1
+            message = (f"simulation stopped at t = {info[1]:.6g} s (last completed step): "
+                       f"{type(exc).__name__}: {exc}")
+        filled, t_reached, n_rhs = int(info[0]), float(info[1]), int(info[2])
+        if code != 0:
+            status = "failed"
+            if code == 1:
+                message = (f"solver RK45 failed at t = {t_reached:.6g} s: "
+                           "Required step size is less than spacing between numbers.")
+            elif code == 2:
+                message = f"state {_bad(names, y_last)} became non-finite at t = {t_reached:.6g} s"
+            elif code == 3:
+                message = (f"solver RK45 failed at t = {t_reached:.6g} s: the derivative became non-finite "
+                           "(the state left the model's domain or overflowed)")
+            elif code == 4:
+                message = _too_many(solver, t_reached)
+        res = Result(t=t_grid[:filled].copy(), states=X[:filled].copy(), state_names=names, status=status,
+                     message=message, n_rhs=n_rhs, discrete=Z[:filled].copy(),
+                     discrete_names=loop.discrete_state_names)
+        return res
+
+
+def fuse(loop: ClosedLoop) -> FusedLoop:
+    """The fused, compiled form of ``loop`` (built once per loop object)."""
+    f = loop.__dict__.get("_fused")
+    if f is None:
+        f = FusedLoop(loop)
+        loop.__dict__["_fused"] = f
+    return f

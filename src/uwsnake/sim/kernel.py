@@ -1,0 +1,272 @@
+"""Compiled block kernels: each equation written once (DESIGN.md §3).
+
+A block's equations live in one compiled (numba) kernel on flat float64 arrays. Every kernel
+function has the same signature::
+
+    outputs(t, x, z, u, p, y)        # writes the block's outputs into y
+    derivatives(t, x, z, u, p, dx)   # writes the time derivative of x into dx
+    update(t, x, z, u, p, z_new)     # a sampled block's discrete update at a sample instant
+
+``t`` is the time (s), ``x`` the block's continuous state, ``z`` its discrete state (held
+between sample instants), ``u`` its inputs concatenated in ``input_names`` order (each signal
+flattened, with the size its producer declares), ``p`` its parameter vector, and the last
+argument the array to fill (``y``: the outputs concatenated in ``output_names`` order, each of
+the size ``output_shapes`` declares). Kernels allocate nothing that escapes, keep no state and
+never call back into Python. A kernel that finds its inputs outside its domain may ``raise`` an
+exception with a constant message (numba supports that); the simulator turns it into a failed run.
+
+The block's Python methods (:class:`KernelBlock`), the ``step()`` API, the tests and the fused
+loop (:mod:`uwsnake.sim.fuse`) all call the same kernel.
+
+Kernels that depend on user input (an implicit path expression) are generated: ``Kernel.source``
+holds Python source defining them, and the functions are named by strings. The source is written
+once to the cache directory (:func:`cache_dir`) and imported from there, so numba's
+``cache=True`` keeps the compiled code across processes.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib.util
+import os
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Mapping
+
+import numpy as np
+
+from .blocks import AbstractBlock
+
+__all__ = ["Kernel", "KernelBlock", "cache_dir", "compile_source", "cached_module", "njit", "NUMBA_AVAILABLE",
+           "shape_size", "function_reference", "package_fingerprint"]
+
+try:
+    from numba import njit as _numba_njit
+    NUMBA_AVAILABLE = True
+except ImportError:  # pragma: no cover - numba is a dependency
+    NUMBA_AVAILABLE = False
+    _numba_njit = None
+
+
+def njit(*args, **kwargs):
+    """``numba.njit`` with the project's defaults (``cache=True``, ``error_model="numpy"``)."""
+    kwargs.setdefault("cache", True)
+    kwargs.setdefault("error_model", "numpy")
+    if _numba_njit is None:  # pragma: no cover
+        if args and callable(args[0]):
+            return args[0]
+        return lambda f: f
+    if args and callable(args[0]):
+        return _numba_njit(**kwargs)(args[0])
+    return _numba_njit(*args, **kwargs)
+
+
+def shape_size(shape: tuple[int, ...]) -> int:
+    """Number of floats of a signal of ``shape`` (``()`` is a scalar)."""
+    return int(np.prod(shape)) if shape else 1
+
+
+def cache_dir() -> Path:
+    """Where generated kernels and fused loops are written (``UWSNAKE_CACHE_DIR`` or
+    ``$XDG_CACHE_HOME/uwsnake``, default ``~/.cache/uwsnake``)."""
+    env = os.environ.get("UWSNAKE_CACHE_DIR")
+    if env:
+        d = Path(env)
+    else:
+        d = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "uwsnake"
+    d.mkdir(parents=True, exist_ok=True)
+    return d
+
+
+_MODULES: dict[str, Any] = {}
+
+
+def compile_source(source: str, *, prefix: str = "gen"):
+    """Import generated kernel ``source`` as a module (written once to :func:`cache_dir`).
+
+    The file name is a hash of the source, so the same source always maps to the same file and
+    numba finds its cached machine code in the next process.
+    """
+    digest = hashlib.sha1((package_fingerprint() + source).encode()).hexdigest()[:20]
+    name = f"uwsnake_{prefix}_{digest}"
+    if name in _MODULES:
+        return _MODULES[name]
+    path = cache_dir() / f"{name}.py"
+    if not path.exists() or path.read_text() != source:
+        tmp = path.with_suffix(f".{os.getpid()}.tmp")
+        tmp.write_text(source)
+        os.replace(tmp, path)
+    spec = importlib.util.spec_from_file_location(name, path)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module
+    spec.loader.exec_module(module)
+    _MODULES[name] = module
+    return module
+
+
+def function_reference(fn) -> tuple[str, str]:
+    """``(module, name)`` of a module-level compiled kernel function (for generated imports)."""
+    py = getattr(fn, "py_func", fn)
+    return py.__module__, py.__name__
+
+
+@dataclass(frozen=True, eq=False)
+class Kernel:
+    """The compiled equations of one block.
+
+    Attributes
+    ----------
+    params : ndarray
+        The flat parameter vector ``p`` (float64).
+    outputs, derivatives, update
+        Kernel functions: module-level ``njit`` functions, or names of functions defined in
+        ``source``. ``derivatives`` is needed when the block has continuous states, ``update``
+        when it has discrete states.
+    source : str
+        Generated Python source defining the functions named by strings ("" for none).
+    """
+
+    params: np.ndarray
+    outputs: Any
+    derivatives: Any = None
+    update: Any = None
+    source: str = ""
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "params", np.ascontiguousarray(np.asarray(self.params, dtype=np.float64).ravel()))
+
+    def resolved(self) -> "Kernel":
+        """The same kernel with the functions named in ``source`` replaced by the compiled functions."""
+        if not self.source:
+            return self
+        mod = compile_source(self.source, prefix="kernel")
+        get = (lambda f: getattr(mod, f) if isinstance(f, str) else f)
+        return Kernel(self.params, get(self.outputs), get(self.derivatives), get(self.update), self.source)
+
+
+_EMPTY = np.zeros(0)
+
+
+class KernelBlock(AbstractBlock):
+    """A block whose Python methods evaluate its compiled kernel.
+
+    Subclasses declare ``output_shapes`` (name → ``()`` for a scalar, ``(k,)`` for a vector, for
+    every name in ``output_names``) and implement :meth:`kernel`. ``outputs``, ``derivatives``
+    and ``update`` then need no Python implementation of the equations: they pack the inputs,
+    call the kernel and unpack the result (scalars as ``float``, vectors as arrays).
+    """
+
+    output_shapes: Mapping[str, tuple[int, ...]] = {}
+
+    def kernel(self) -> Kernel:  # pragma: no cover - abstract
+        raise NotImplementedError(f"{type(self).__name__} has no kernel")
+
+    def compiled(self) -> Kernel:
+        """The block's kernel, built and resolved once (blocks are immutable)."""
+        k = self.__dict__.get("_compiled_kernel")
+        if k is None:
+            k = self.kernel().resolved()
+            self.__dict__["_compiled_kernel"] = k
+        return k
+
+    # ------------------------------------------------------------------ packing
+    def pack_inputs(self, u: Mapping[str, Any]) -> np.ndarray:
+        """The inputs as the flat array ``u`` the kernel reads."""
+        if not self.input_names:
+            return _EMPTY
+        parts = [np.asarray(u[s], dtype=np.float64).ravel() for s in self.input_names]
+        return np.ascontiguousarray(np.concatenate(parts)) if len(parts) > 1 else np.ascontiguousarray(parts[0])
+
+    def output_size(self) -> int:
+        return sum(shape_size(self.output_shapes[s]) for s in self.output_names)
+
+    def unpack_outputs(self, y: np.ndarray) -> dict[str, Any]:
+        out: dict[str, Any] = {}
+        i = 0
+        for s in self.output_names:
+            shape = self.output_shapes[s]
+            if shape:
+                n = shape_size(shape)
+                out[s] = y[i:i + n].reshape(shape).copy()
+                i += n
+            else:
+                out[s] = float(y[i])
+                i += 1
+        return out
+
+    @staticmethod
+    def _arr(v, n: int) -> np.ndarray:
+        if v is None:
+            return np.zeros(n)
+        return np.ascontiguousarray(np.asarray(v, dtype=np.float64).ravel())
+
+    def _zarr(self, z) -> np.ndarray:
+        """The discrete state as a flat array (the initial one when ``z`` is None)."""
+        if z is None:
+            return self._arr(self.initial_discrete_state(), len(self.discrete_state_names))
+        return self._arr(z, len(self.discrete_state_names))
+
+    def unfusable_reason(self) -> str | None:
+        """Why this block cannot be compiled into a fused loop (``None``: it can)."""
+        return None
+
+    # ------------------------------------------------------------------ the contract
+    def outputs(self, t: float, x: np.ndarray, u: Mapping[str, Any], z: np.ndarray | None = None) -> dict[str, Any]:
+        k = self.compiled()
+        y = np.empty(self.output_size())
+        # a block without feedthrough does not read its inputs in its outputs (they may not exist yet)
+        k.outputs(float(t), self._arr(x, len(self.state_names)), self._zarr(z),
+                  self.pack_inputs(u) if self.feedthrough else _EMPTY, k.params, y)
+        return self.unpack_outputs(y)
+
+    def derivatives(self, t: float, x: np.ndarray, u: Mapping[str, Any], z: np.ndarray | None = None) -> np.ndarray:
+        if not self.state_names:
+            return np.zeros(0)
+        k = self.compiled()
+        xa = self._arr(x, len(self.state_names))
+        dx = np.empty(xa.size)
+        k.derivatives(float(t), xa, self._zarr(z), self.pack_inputs(u), k.params, dx)
+        return dx
+
+    def update(self, t: float, x: np.ndarray, u: Mapping[str, Any], z: np.ndarray | None = None) -> np.ndarray:
+        if not self.discrete_state_names:
+            return np.zeros(0)
+        k = self.compiled()
+        za = self._zarr(z)
+        z_new = za.copy()
+        k.update(float(t), self._arr(x, len(self.state_names)), za, self.pack_inputs(u), k.params, z_new)
+        return z_new
+
+
+def cached_module(name: str):
+    """The generated module ``name`` (written by :func:`compile_source` in this or an earlier
+    process), imported from :func:`cache_dir`; used by generated code to import generated kernels."""
+    if name in _MODULES:
+        return _MODULES[name]
+    if name in sys.modules:
+        return sys.modules[name]
+    path = cache_dir() / f"{name}.py"
+    spec = importlib.util.spec_from_file_location(name, path)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module
+    spec.loader.exec_module(module)
+    _MODULES[name] = module
+    return module
+
+
+_FINGERPRINT: list[str] = []
+
+
+def package_fingerprint() -> str:
+    """A hash of the package's source files: generated modules carry it in their name, so code
+    compiled against an older version of a kernel is never reused (numba's cache checks only a
+    function's own file, not the kernels it calls)."""
+    if not _FINGERPRINT:
+        h = hashlib.sha1()
+        root = Path(__file__).resolve().parent.parent
+        for f in sorted(root.rglob("*.py")):
+            h.update(f.relative_to(root).as_posix().encode())
+            h.update(f.read_bytes())
+        _FINGERPRINT.append(h.hexdigest()[:12])
+    return _FINGERPRINT[0]

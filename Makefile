@@ -25,6 +25,7 @@ test: venv
 bench: venv
 	$(BIN)/python -m pip install --quiet .
 	$(BIN)/python benchmarks/bench_models.py
+	$(BIN)/python benchmarks/bench_loops.py
 
 clean:
 	rm -rf $(VENV) build src/*.egg-info runs

@@ -387,7 +387,7 @@ def test_hardware_run_writes_measured_and_estimated_columns(tmp_path):
     for col in ("theta_head", "measured_theta_head", "estimated_theta_head_dot", "phi0", "lambda_dot"):
         assert col in header
     cfg = json.loads((out / "summary.json").read_text())["config"]
-    assert cfg["hardware"]["sensor_period"] == 0.1 and cfg["solver"]["method"] == "LSODA"
+    assert cfg["hardware"]["sensor_period"] == 0.1 and cfg["solver"]["method"] == "RK45"
 
 
 def test_bad_hardware_input(capsys):

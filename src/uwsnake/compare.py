@@ -14,17 +14,18 @@ from .scenarios.run import RunScenario
 
 __all__ = ["compare_hardware", "COMPARED_METRICS"]
 
-#: metric -> (label, unit scale, unit)
+#: metric -> (label, unit scale, unit); the joint error's scale and unit follow the model's joint
+#: coordinate (deg for the complex model's angles, cm for the control-oriented model's displacements).
 COMPARED_METRICS = {
     "mean_speed": ("mean speed |ṗ|", 100.0, "cm/s"),
-    "joint_error_rms": ("joint tracking error (rms)", 180.0 / math.pi, "deg or rad-equivalent"),
+    "joint_error_rms": ("joint tracking error (rms)", 180.0 / math.pi, "deg"),
     "cross_track_error_rms": ("cross-track error (rms, settled)", 100.0, "cm"),
     "crab_angle_achieved": ("crab angle achieved", 180.0 / math.pi, "deg"),
     "path_error_rms": ("path error (rms, settled)", 100.0, "cm"),
     "speed_offset": ("speed offset v_ref − v_t,rel", 100.0, "cm/s"),
     "heading_error_mean": ("heading error (mean, settled)", 180.0 / math.pi, "deg"),
     "min_clearance": ("minimum clearance", 100.0, "cm"),
-    "n_switches": ("mode switches", 1.0, ""),
+    "n_switches": ("mode switches", 1.0, "count"),
     "cross_track_error_rms_end": ("cross-track error at the end (rms)", 100.0, "cm"),
 }
 
@@ -43,7 +44,10 @@ def compare_hardware(data: Mapping[str, Any], name: str, out_dir: Path) -> tuple
         sc = RunScenario.from_dict(d, name=f"{name}-{label}")
         runs[label] = execute_run(sc, out_dir / label)
     table = {}
+    joint_unit = runs["ideal"].result.units.get("phi_1", "rad")
     for key, (label, scale, unit) in COMPARED_METRICS.items():
+        if key == "joint_error_rms" and joint_unit == "m":
+            scale, unit = 100.0, "cm"
         vals = {k: r.metrics.get(key) for k, r in runs.items()}
         if all(isinstance(v, (int, float)) for v in vals.values()):
             table[key] = {"label": label, "unit": unit, "ideal": vals["ideal"], "hardware": vals["hardware"],

@@ -8,6 +8,7 @@ robot swims head first.
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import dataclass, field
 from typing import Sequence
 
@@ -55,11 +56,15 @@ def amplitude_profile(scaling: str | Sequence[float], n_links: int) -> np.ndarra
             return np.exp(-0.11 * i)
         raise ValueError(f"gait.scaling = {scaling!r}: must be one of {', '.join(PROFILES)} "
                          f"or a list of {n_links - 1} numbers")
-    g = np.asarray(scaling, dtype=float)
-    if g.shape != (n_links - 1,) or not np.all(np.isfinite(g)):
-        raise ValueError(f"gait.scaling = {list(scaling)!r}: a list must have N-1 = {n_links - 1} "
-                         "finite numbers")
-    return g
+    allowed = f"one of {', '.join(PROFILES)} or a list of N-1 = {n_links - 1} finite numbers"
+    if not isinstance(scaling, (list, tuple, np.ndarray)):
+        raise ValueError(f"gait.scaling = {scaling!r}: must be {allowed}")
+    items = list(scaling)
+    if len(items) != n_links - 1 or not all(
+            isinstance(v, numbers.Real) and not isinstance(v, bool) and math.isfinite(v) for v in items):
+        shown = repr(items) if len(repr(items)) <= 120 else f"<a list of {len(items)} items>"
+        raise ValueError(f"gait.scaling = {shown}: must be {allowed}")
+    return np.asarray(items, dtype=float)
 
 
 def joint_amplitude_complex(max_link_angle: float, phase_shift: float) -> float:

@@ -1,17 +1,105 @@
-"""Writing results to disk: ``summary.json`` and ``timeseries.csv``."""
+"""Writing results to disk: ``summary.json`` and ``timeseries.csv``.
+
+Every file is written under a temporary name in its directory and renamed when complete
+(:func:`atomic_path`), so a run that is killed leaves no truncated file under a real name;
+a rename replaces a symlink instead of following it. :func:`check_output_dir` checks that an
+output directory can be written before a simulation starts; :func:`clear_outputs` removes the
+files a previous run wrote there (only uwsnake's own: see :data:`OUTPUT_PATTERNS`).
+"""
 
 from __future__ import annotations
 
+import contextlib
+import fnmatch
 import json
 import math
+import os
 from pathlib import Path
-from typing import Any, Iterable
+from typing import Any, Iterable, Iterator
 
 import numpy as np
 
 from .sim.simulate import Result
 
-__all__ = ["write_summary", "write_timeseries", "timeseries_columns", "jsonable"]
+__all__ = ["write_summary", "write_timeseries", "timeseries_columns", "jsonable", "atomic_path",
+           "check_output_dir", "clear_outputs", "OutputDirError", "OUTPUT_PATTERNS"]
+
+#: The files uwsnake writes into an output directory (and so may remove before a new run).
+OUTPUT_PATTERNS = ("summary.json", "timeseries.csv", "*.png", "*.gif", "report.html")
+#: Prefix of the temporary names files are written under before their rename.
+TMP_PREFIX = ".uwsnake-tmp-"
+
+
+class OutputDirError(ValueError):
+    """The output directory cannot be used; the message is one line naming it and why."""
+
+
+def check_output_dir(out_dir: Path, *, option: str = "--out") -> Path:
+    """Create ``out_dir`` if needed and check that files can be created in it.
+
+    Raises :class:`OutputDirError` (one line) for a path that is an existing file, lies under a
+    file, or is not writable. Call it before a simulation, so no work is lost.
+    """
+    out_dir = Path(out_dir)
+    shown = f"{option} = {str(out_dir)!r}"
+    for parent in [out_dir, *out_dir.parents]:
+        try:
+            if parent.exists() and not parent.is_dir():
+                where = "is an existing file" if parent == out_dir else f"lies under the file {str(parent)!r}"
+                raise OutputDirError(f"{shown}: {where}; give a directory")
+            if parent.exists():
+                break
+        except OSError as exc:
+            raise OutputDirError(f"{shown}: cannot use it ({exc.strerror or exc})") from None
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+        probe = out_dir / f"{TMP_PREFIX}{os.getpid()}-probe"
+        fd = os.open(probe, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as exc:
+        raise OutputDirError(f"{shown}: not writable ({exc.strerror or exc})") from None
+    return out_dir
+
+
+def clear_outputs(out_dir: Path) -> list[str]:
+    """Remove the files a previous run wrote into ``out_dir`` (:data:`OUTPUT_PATTERNS`, and
+    leftover temporary files); returns their names.
+
+    Symlinks are removed as links, never followed; directories and other files are kept.
+    """
+    removed = []
+    try:
+        entries = list(os.scandir(out_dir))
+    except OSError:
+        return removed
+    for entry in entries:
+        name = entry.name
+        ours = name.startswith(TMP_PREFIX) or any(fnmatch.fnmatchcase(name, p) for p in OUTPUT_PATTERNS)
+        if not ours:
+            continue
+        try:
+            if entry.is_symlink() or entry.is_file(follow_symlinks=False):
+                os.unlink(entry.path)
+                removed.append(name)
+        except OSError:
+            pass
+    return removed
+
+
+@contextlib.contextmanager
+def atomic_path(path: Path) -> Iterator[Path]:
+    """Yield a temporary path next to ``path`` (same suffix); rename it to ``path`` when the body
+    completes, remove it when the body raises (also on KeyboardInterrupt)."""
+    path = Path(path)
+    tmp = path.with_name(f"{TMP_PREFIX}{os.getpid()}-{path.name}")
+    try:
+        yield tmp
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
 
 #: Signals left out of timeseries.csv by default (they stay in the Result).
 _SKIP_PREFIXES = ("link_x_", "link_y_", "dphi_ref_", "ddphi_ref_", "phi_dot_")
@@ -37,14 +125,22 @@ def jsonable(obj: Any) -> Any:
 
 def write_summary(out_dir: Path, *, scenario: str, status: str, message: str, metrics: dict[str, Any],
                   config: dict[str, Any], extra: dict[str, Any] | None = None) -> Path:
-    """``summary.json``: scenario, status ("ok"/"failed"), message, metrics, resolved config (SI)."""
+    """``summary.json``: scenario, status ("ok"/"failed"/"interrupted"), message, provenance
+    (``uwsnake_version``, ``git_revision`` or null, ``created_utc``), metrics, resolved config (SI). Written atomically; write it last, so that its presence means the run ended."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    doc = {"scenario": scenario, "status": status, "message": message, "metrics": metrics, "config": config}
+    from .provenance import provenance
+    doc = {"scenario": scenario, "status": status, "message": message, **provenance(), "metrics": metrics,
+           "config": config}
     if extra:
         doc.update(extra)
     path = out_dir / "summary.json"
-    path.write_text(json.dumps(jsonable(doc), indent=2) + "\n")
+    text = json.dumps(jsonable(doc), indent=2) + "\n"
+    with atomic_path(path) as tmp:
+        with open(tmp, "w", encoding="utf-8") as fh:
+            fh.write(text)
+            fh.flush()
+            os.fsync(fh.fileno())
     return path
 
 
@@ -60,5 +156,6 @@ def write_timeseries(out_dir: Path, result: Result, columns: Iterable[str] | Non
     cols = list(columns) if columns is not None else timeseries_columns(result)
     data = np.column_stack([result[c] for c in cols]) if len(result.t) else np.zeros((0, len(cols)))
     path = out_dir / "timeseries.csv"
-    np.savetxt(path, data, delimiter=",", header=",".join(cols), comments="", fmt="%.10g")
+    with atomic_path(path) as tmp:
+        np.savetxt(tmp, data, delimiter=",", header=",".join(cols), comments="", fmt="%.10g")
     return path

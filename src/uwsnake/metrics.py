@@ -7,7 +7,55 @@ from scipy.integrate import trapezoid
 
 from .sim.simulate import Result
 
-__all__ = ["time_average", "run_metrics", "path_following_metrics", "vhc_metrics", "set_based_metrics"]
+__all__ = ["time_average", "run_metrics", "path_following_metrics", "vhc_metrics", "set_based_metrics",
+           "METRIC_UNITS", "metric_unit"]
+
+#: SI unit of the metrics that are not named after a logged signal (``{j}``: the joint coordinate's
+#: unit, rad or m). Other metrics take the unit of the signal they summarise (:func:`metric_unit`).
+METRIC_UNITS: dict[str, str] = {
+    "t_end": "s", "average_from": "s", "wall_time_s": "s", "rhs_evaluations": "1",
+    "mean_speed": "m/s", "mean_speed_rel": "m/s", "distance": "m", "final_position": "m",
+    "final_theta": "rad", "final_theta_head": "rad", "joint_error_rms": "{j}",
+    "settle_window_start": "s", "crab_angle_achieved": "rad", "crab_angle_predicted": "rad",
+    "crab_angle_equilibrium": "rad", "forward_speed_rel_mean": "m/s", "speed_offset": "m/s",
+    "speed_mean": "m/s", "min_clearance": "m", "min_clearance_time": "s", "n_switches": "1",
+    "switch_times": "s", "time_in_avoidance": "s", "speed_error_final": "m/s", "speed_error_tail_max": "m/s",
+    "current_estimate_final": "m/s", "current_estimate_error_final": "m/s",
+}
+
+_METRIC_SUFFIXES = ("_end", "_mean", "_rms", "_max_abs", "_final", "_tail_max", "_error", "_max", "_min")
+
+
+def metric_unit(name: str, signal_units: dict[str, str] | None = None, *, joint_unit: str = "rad") -> str:
+    """The unit of metric ``name`` ("" when unknown).
+
+    From :data:`METRIC_UNITS`; a name ending in ``_deg`` is in degrees; otherwise the unit of the
+    signal it summarises (``mean_v_t`` → ``v_t``, ``path_error_rms`` → ``path_error``), looked up in
+    ``signal_units`` (a run's ``result.units``) and :func:`uwsnake.sim.logging.signal_unit`.
+    """
+    from .sim.logging import signal_unit
+    if name in METRIC_UNITS:
+        return METRIC_UNITS[name].format(j=joint_unit)
+    if name.endswith("_deg"):
+        return "deg"
+    units = signal_units or {}
+    candidates = [name]
+    if name.startswith("mean_"):
+        candidates.append(name[5:])
+    stem = name
+    for _ in range(3):
+        for suf in _METRIC_SUFFIXES:
+            if stem.endswith(suf) and len(stem) > len(suf):
+                stem = stem[: -len(suf)]
+                candidates.append(stem)
+                break
+    for c in candidates:
+        if units.get(c):
+            return units[c]
+        u = signal_unit(c, joint_unit=joint_unit)
+        if u:
+            return u
+    return ""
 
 
 def time_average(t: np.ndarray, y: np.ndarray, t0: float, t1: float | None = None) -> float:
@@ -54,8 +102,10 @@ def path_following_metrics(result: Result, *, path_angle: float, current, settle
     """Cross-track statistics and crab angles over the last ``settle_fraction`` of the run.
 
     ``crab_angle_achieved`` is the time mean of θ − γ (γ the path angle); ``crab_angle_predicted``
-    is (3.15) with the mean forward speed through the water (``speed_signal``) over the same
-    window and the current component across the path.
+    is (3.15) with the mean forward speed through the water the run reached (``speed_signal``) over
+    the same window and the current component across the path. (``uwsnake check-ilos`` evaluates
+    (3.15) before any run, at the design speed (V_min + V_max)/2, so the two differ when the run's
+    speed differs from the design speed.)
     """
     import math
 

@@ -18,7 +18,12 @@ __all__ = [
     "PRESETS",
     "robot_from_mapping",
     "PropulsionWarning",
+    "MAX_LINKS",
 ]
+
+#: Most links a robot may have: the thesis's robots have 5-18; the complex model's cost grows
+#: with N^3 per right-hand side, so a few hundred links would crawl rather than simulate.
+MAX_LINKS = 100
 
 
 class PropulsionWarning(UserWarning):
@@ -71,8 +76,8 @@ class RobotParameters:
 
     def __post_init__(self) -> None:
         n = self.n_links
-        _require("robot.n_links", n, isinstance(n, numbers.Integral) and not isinstance(n, bool) and n >= 2,
-                 "an integer >= 2")
+        _require("robot.n_links", n, isinstance(n, numbers.Integral) and not isinstance(n, bool)
+                 and 2 <= n <= MAX_LINKS, f"an integer >= 2 and <= {MAX_LINKS}")
         object.__setattr__(self, "n_links", int(n))
         for key in ("link_length", "link_mass", "link_inertia", "c_t", "c_n", "c_theta_1", "c_theta_2",
                     "lambda_1", "lambda_2", "c_p"):
@@ -151,7 +156,7 @@ def robot_from_mapping(cfg: Mapping[str, Any]) -> RobotParameters:
     """
     cfg = dict(cfg)
     preset = cfg.pop("preset", "mamba")
-    if preset not in PRESETS:
+    if not isinstance(preset, str) or preset not in PRESETS:
         raise ValueError(f"robot.preset = {preset!r}: must be one of {sorted(PRESETS)}")
     base = PRESETS[preset]
     unknown = [k for k in cfg if k not in _FIELDS]
@@ -160,6 +165,7 @@ def robot_from_mapping(cfg: Mapping[str, Any]) -> RobotParameters:
         hint = difflib.get_close_matches(unknown[0], _FIELDS, n=1)
         extra = f"; did you mean 'robot.{hint[0]}'?" if hint else ""
         raise ValueError(f"robot.{unknown[0]}: unknown key{extra} (allowed here: preset, {', '.join(_FIELDS)})")
-    if "n_links" in cfg and isinstance(cfg["n_links"], float) and cfg["n_links"].is_integer():
+    n = cfg.get("n_links")
+    if isinstance(n, float) and n.is_integer() and abs(n) <= 2.0 ** 53:
         cfg["n_links"] = int(cfg["n_links"])
     return base.with_(name=preset, **cfg)

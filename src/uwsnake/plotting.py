@@ -82,7 +82,15 @@ def _angle_scale(unit: str) -> tuple[float, str]:
         return 180.0 / np.pi, "deg"
     if unit == "rad/s":
         return 180.0 / np.pi, "deg/s"
+    if unit == "rad/s^2":
+        return 180.0 / np.pi, "deg/s^2"
     return 1.0, unit
+
+
+def _joint_display(result: Result) -> tuple[float, str]:
+    """Factor and unit of joint coordinates: degrees (complex model) or cm (control-oriented)."""
+    unit = result.units.get("phi_1", "rad")
+    return (100.0, "cm") if unit == "m" else _angle_scale(unit)
 
 
 def _legend_right(ax: Axes, **kwargs) -> None:
@@ -531,8 +539,7 @@ def path_following_figure(result: Result, metrics: Mapping[str, float] | None = 
     a.set_ylabel("y [m]")
     a.set_title("(a) path", loc="left")
     a.legend(fontsize=8)
-    joint_unit = result.units.get("phi_1", "rad")
-    scale, unit = _angle_scale(joint_unit) if joint_unit == "rad" else (100.0, "cm")
+    scale, unit = _joint_display(result)
     if "phi0" in result.signals:
         b.plot(t, result["phi0"] * scale, lw=1.0)
     b.set_xlabel("time [s]")
@@ -592,40 +599,45 @@ def manoeuvring_figure(result: Result, path=None) -> Figure:
     a.set_xlabel("x [m]")
     a.set_ylabel("y [m]")
     a.set_title("(a) path (dashed: h(p) = 0)", loc="left")
+    js, ju = _joint_display(result)
+    deg = 180 / np.pi
     panels = [
-        (axs[0, 1], "(b) path error [m]", [("path_error", 1.0, "distance to the path")]),
-        (axs[0, 2], "(c) forward speed [cm/s]", [("v_t_rel", 100.0, "v_t,rel"), ("v_ref", 100.0, "v_ref")]),
-        (axs[1, 0], "(d) heading [deg]", [("theta_head", 180 / np.pi, "θ_N"), ("theta_ref", 180 / np.pi, "θ_ref")]),
-        (axs[2, 0], "(g) joint offset φ0", [("phi0", 180 / np.pi if result.units.get("phi_1", "rad") == "rad"
-                                              else 100.0, "φ0 [deg or cm]")]),
-        (axs[2, 1], "(h) gait frequency λ̇ [rad/s]", [("lambda_dot", 1.0, "λ̇")]),
+        (axs[0, 1], "(b) path error", "distance [m]", [("path_error", 1.0, "distance to the path")]),
+        (axs[0, 2], "(c) forward speed", "speed [cm/s]", [("v_t_rel", 100.0, "v_t,rel"), ("v_ref", 100.0, "v_ref")]),
+        (axs[1, 0], "(d) heading", "heading [deg]", [("theta_head", deg, "θ_N"), ("theta_ref", deg, "θ_ref")]),
+        (axs[2, 0], "(g) joint offset φ0", f"φ0 [{ju}]", [("phi0", js, "φ0")]),
+        (axs[2, 1], "(h) gait frequency λ̇", "λ̇ [deg/s]", [("lambda_dot", deg, "λ̇")]),
     ]
-    for ax, title, series in panels:
+    for ax, title, ylabel, series in panels:
         for key, scale, label in series:
             if key in result.signals:
                 ax.plot(t, result[key] * scale, lw=0.9, label=label)
         ax.set_title(title, loc="left")
+        ax.set_ylabel(ylabel)
         if len(series) > 1:
             ax.legend(fontsize=8)
     ax = axs[1, 1]
     joints = sorted(int(m.group(1)) for k in result.signals if (m := _JOINT.match(k)))
     for i in joints:
         if f"phi_ref_{i}" in result.signals:
-            ax.plot(t, result[f"phi_{i}"] - result[f"phi_ref_{i}"], lw=0.6)
+            ax.plot(t, js * (result[f"phi_{i}"] - result[f"phi_ref_{i}"]), lw=0.6)
     ax.set_title("(e) joint errors φ_i − φ_i,ref", loc="left")
+    ax.set_ylabel(f"joint error [{ju}]")
     ax = axs[1, 2]
     vc = (result.config or {}).get("current", {}).get("velocity", [0.0, 0.0])
     for key, comp, col in (("current_estimate_x", 0, "C0"), ("current_estimate_y", 1, "C1")):
         if key in result.signals:
             ax.plot(t, result[key] * 100, color=col, lw=1.0, label=f"estimate {'xy'[comp]}")
             ax.axhline(vc[comp] * 100, color=col, ls="--", lw=0.8, label=f"true V_{'xy'[comp]}")
-    ax.set_title("(f) current [cm/s]", loc="left")
+    ax.set_title("(f) current", loc="left")
+    ax.set_ylabel("current [cm/s]")
     ax.legend(fontsize=7)
     ax = axs[2, 2]
     u = [result[k] for k in sorted(result.signals) if re.match(r"^u_\d+$", k)]
     if u:
         ax.plot(t, np.linalg.norm(np.column_stack(u), axis=1), lw=0.6)
     ax.set_title("(i) ‖u‖", loc="left")
+    ax.set_ylabel(_ylabel("‖u‖", result.units.get("u_1", "")))
     for ax in axs.flat:
         ax.grid(alpha=0.3)
         if ax is not axs[0, 0]:
@@ -672,8 +684,9 @@ def obstacle_figure(result: Result, guidance, metrics: Mapping | None = None) ->
     if "theta_ref" in result.signals:
         b.plot(t, result["theta_ref"] * deg, lw=1.2, label="θ_ref (6.5), smoothed (6.7)")
     c = fig.add_subplot(gs[1, 1])
+    js, ju = _joint_display(result)
     if "phi0" in result.signals:
-        c.plot(t, result["phi0"] * deg, lw=0.8)
+        c.plot(t, result["phi0"] * js, lw=0.8)
     d = fig.add_subplot(gs[1, 2])
     if "clearance" in result.signals:
         d.plot(t, result["clearance"], lw=1.0)
@@ -687,7 +700,7 @@ def obstacle_figure(result: Result, guidance, metrics: Mapping | None = None) ->
     b.set_ylabel("heading [deg]")
     b.set_title("(b) heading and reference (dashed: switches)", loc="left")
     b.legend(fontsize=8)
-    c.set_ylabel("φ0 [deg]")
+    c.set_ylabel(f"φ0 [{ju}]")
     c.set_title("(c) joint offset φ0", loc="left")
     d.set_ylabel("clearance [m]")
     d.set_title("(d) clearance: distance to centre − r_s", loc="left")
@@ -709,25 +722,29 @@ def adaptive_figure(result: Result) -> Figure:
     a.set_title("(a) path of the CM", loc="left")
     vc = (result.config or {}).get("current", {}).get("velocity", [0.0, 0.0])
     u = [result[k] for k in sorted(result.signals) if re.match(r"^u_\d+$", k)]
+    js, ju = _joint_display(result)
+    deg = 180 / np.pi
     panels = [
-        (axs[0, 1], "(b) joint error norm [m]", [("joint_error_norm", 1.0, "‖φ − φ_ref‖")]),
-        (axs[0, 2], "(c) ‖u‖ [N]", []),
-        (axs[1, 0], "(d) forward speed [cm/s]", [("v_t", 100.0, "v_t"), ("v_ref", 100.0, "v_ref")]),
-        (axs[1, 1], "(e) λ̇ [rad/s]", [("lambda_dot", 1.0, "λ̇")]),
-        (axs[1, 2], "(f) orientation [deg]", [("theta", 180 / np.pi, "θ"), ("theta_ref", 180 / np.pi, "θ_ref")]),
-        (axs[2, 0], "(g) joint offset φ0 [cm]", [("phi0", 100.0, "φ0")]),
+        (axs[0, 1], "(b) joint error norm", f"‖φ − φ_ref‖ [{ju}]", [("joint_error_norm", js, "‖φ − φ_ref‖")]),
+        (axs[0, 2], "(c) ‖u‖", _ylabel("‖u‖", result.units.get("u_1", "")), []),
+        (axs[1, 0], "(d) forward speed", "speed [cm/s]", [("v_t", 100.0, "v_t"), ("v_ref", 100.0, "v_ref")]),
+        (axs[1, 1], "(e) λ̇", "λ̇ [deg/s]", [("lambda_dot", deg, "λ̇")]),
+        (axs[1, 2], "(f) orientation", "orientation [deg]", [("theta", deg, "θ"), ("theta_ref", deg, "θ_ref")]),
+        (axs[2, 0], "(g) joint offset φ0", f"φ0 [{ju}]", [("phi0", js, "φ0")]),
     ]
-    for ax, title, series in panels:
+    for ax, title, ylabel, series in panels:
         for key, scale, label in series:
             if key in result.signals:
                 ax.plot(t, result[key] * scale, lw=0.9, label=label)
         ax.set_title(title, loc="left")
+        ax.set_ylabel(ylabel)
         if len(series) > 1:
             ax.legend(fontsize=8)
     if u:
         axs[0, 2].plot(t, np.linalg.norm(np.column_stack(u), axis=1), lw=0.6)
-    for ax, prefix, title in ((axs[2, 1], "current_estimate_joint", "(h) joint controller's estimate [cm/s]"),
-                              (axs[2, 2], "current_estimate_velocity", "(i) velocity controller's estimate [cm/s]")):
+    for ax, prefix, title in ((axs[2, 1], "current_estimate_joint", "(h) joint controller's estimate"),
+                              (axs[2, 2], "current_estimate_velocity", "(i) velocity controller's estimate")):
+        ax.set_ylabel("current [cm/s]")
         for comp, col in ((0, "C0"), (1, "C1")):
             key = f"{prefix}_{'xy'[comp]}"
             if key in result.signals:

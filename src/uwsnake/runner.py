@@ -1,19 +1,28 @@
-"""Run a validated scenario end to end: simulate, log, compute metrics, write files and plots."""
+"""Run a validated scenario end to end: simulate, log, compute metrics, write files and plots.
+
+The metrics and figures beyond the common ones (:func:`~uwsnake.metrics.run_metrics`,
+``overview.png``) are those the scenario's registered stack declares
+(:attr:`uwsnake.registry.StackEntry.metrics`, :attr:`~uwsnake.registry.StackEntry.figures`).
+"""
 
 from __future__ import annotations
 
+import contextlib
+import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
 
-from .io import write_summary, write_timeseries
-from .metrics import path_following_metrics, run_metrics, set_based_metrics, vhc_metrics
+import numpy as np
+
+from .io import atomic_path, check_output_dir, clear_outputs, timeseries_columns, write_summary, write_timeseries
+from .metrics import metric_unit, run_metrics
 from .scenarios.run import RunScenario, build_loop
 from .sim.logging import log_signals
-from .sim.simulate import Result, simulate
+from .sim.simulate import Result, runs_compiled, simulate
 
-__all__ = ["RunOutcome", "simulate_scenario", "execute_run"]
+__all__ = ["RunOutcome", "simulate_scenario", "finish_run", "execute_run"]
 
 
 @dataclass
@@ -23,6 +32,8 @@ class RunOutcome:
     result: Result
     metrics: dict[str, Any]
     files: list[Path] = field(default_factory=list)
+    #: the scenario's warnings and those of the run (set by :func:`execute_run`)
+    warnings: list[str] = field(default_factory=list)
 
     @property
     def ok(self) -> bool:
@@ -35,42 +46,33 @@ def simulate_scenario(sc: RunScenario, *, progress: Callable[[float], None] | No
     loop = build_loop(sc)
     t0 = time.perf_counter()
     result = simulate(loop, sc.duration, output_step=sc.output_step, solver=sc.solver, progress=progress)
-    wall = time.perf_counter() - t0
+    return finish_run(sc, loop, result, wall=time.perf_counter() - t0, block_outputs=block_outputs)
+
+
+def finish_run(sc: RunScenario, loop, result: Result, *, wall: float = float("nan"),
+               block_outputs: bool = True) -> RunOutcome:
+    """Log the signals of a simulated ``result`` of ``sc``'s ``loop`` and compute its metrics."""
     log_signals(loop, result, block_outputs=block_outputs)
     result.config = sc.config()
     try:
         metrics = _metrics(sc, result)
     except (KeyError, ValueError, ArithmeticError) as exc:      # never lose the run over a metric
         metrics = {"metrics_error": f"{type(exc).__name__}: {exc}"}
+    if result.ok:
+        from .explain import run_explanations
+        explained = run_explanations(sc, metrics)
+        if explained:
+            metrics["warnings"] = list(metrics.get("warnings", [])) + explained
     metrics["wall_time_s"] = wall
     return RunOutcome(result=result, metrics=metrics)
 
 
 def _metrics(sc: RunScenario, result: Result) -> dict[str, Any]:
-    """Run metrics plus those of the scenario's guidance layer."""
+    """Run metrics plus those of the scenario's registered stack."""
     metrics = run_metrics(result, average_from=sc.average_from, n_joints=sc.robot.n_links - 1)
-    if sc.adaptive:
-        from .control.adaptive_diagnostics import adaptive_metrics
-        extra = adaptive_metrics(result)
-        message = extra.pop("saturation_message", "")
-        if message:
-            metrics["warnings"] = [message]
-        metrics.update(extra)
-    elif sc.path_following:
-        import numpy as np
-        path = sc.guidance.path
-        result.signals["path_error"] = np.array([path.distance((x, y)) for x, y in zip(result["p_x"], result["p_y"])])
-        result.units["path_error"] = "m"
-        metrics.update(vhc_metrics(result, current=sc.current))
-    elif sc.vhc:
-        metrics.update(vhc_metrics(result, current=sc.current, path=False))
-    elif sc.set_based:
-        metrics.update(set_based_metrics(result))
-    elif sc.guidance is not None:
-        # the forward speed through the water, as the model defines it (the crab angle (3.15) needs it)
-        speed = "v_t_rel" if sc.model == "control_oriented" else "speed_rel"
-        metrics.update(path_following_metrics(result, path_angle=sc.guidance.direction, current=sc.current,
-                                              speed_signal=speed))
+    stack_metrics = sc.stack_entry.metrics
+    if stack_metrics is not None:
+        metrics.update(stack_metrics(sc, result))
     return metrics
 
 
@@ -78,33 +80,176 @@ def execute_run(sc: RunScenario, out_dir: Path, *, progress: Callable[[float], N
                 plots: bool = True, animation: bool = False) -> RunOutcome:
     """Simulate ``sc`` and write ``summary.json``, ``timeseries.csv`` and figures into ``out_dir``.
 
-    Files are written also when the simulation fails; they hold what was computed.
+    Files are written also when the simulation fails; they hold what was computed. Before the
+    simulation the directory is checked writable (:class:`~uwsnake.io.OutputDirError`) and the
+    files of a previous run are removed (:func:`~uwsnake.io.clear_outputs`); every file is
+    written under a temporary name and renamed when complete, and ``summary.json`` comes last
+    with ``status`` "ok", "failed" or "interrupted". A Ctrl-C (``KeyboardInterrupt``) ends the
+    run with what was computed and status "interrupted"; post-processing (logging, metrics,
+    figures) never raises: what fails is named in the summary's ``post_processing_errors``.
     """
-    out = simulate_scenario(sc, progress=progress)
-    out_dir = Path(out_dir)
+    out_dir = check_output_dir(out_dir)
+    clear_outputs(out_dir)
+    errors: list[str] = []
+    interrupted = ""
+    loop = None
+    t0 = time.perf_counter()
+    try:
+        loop = build_loop(sc)
+        result = _simulate_interruptibly(sc, loop, progress)
+    except KeyboardInterrupt:
+        stage = "building the loop" if loop is None else "the simulation"
+        result = _empty_result(loop, "interrupted", f"interrupted (Ctrl-C) during {stage}; nothing was computed")
+    wall = time.perf_counter() - t0
+    if result.status == "interrupted":
+        interrupted = result.message
+    result.config = sc.config()
+    out = RunOutcome(result=result, metrics={"wall_time_s": wall})
+    if loop is not None and len(result.t):
+        try:
+            out = finish_run(sc, loop, result, wall=wall)
+        except KeyboardInterrupt:
+            interrupted = interrupted or "interrupted (Ctrl-C) while logging the signals"
+        except Exception as exc:                                      # never lose the run
+            errors.append(f"logging/metrics: {type(exc).__name__}: {exc}")
     res = out.result
-    out.files.append(write_timeseries(out_dir, res))
-    if plots and len(res.t) > 1:
-        from . import plotting
-        fig = plotting.overview_figure(res)
-        out.files.append(plotting.save_figure(fig, out_dir / "overview.png"))
-        if sc.adaptive:
-            fig = plotting.adaptive_figure(res)
-            out.files.append(plotting.save_figure(fig, out_dir / "adaptive.png"))
-        elif sc.vhc:
-            fig = plotting.manoeuvring_figure(res, sc.guidance.path if sc.path_following else None)
-            out.files.append(plotting.save_figure(fig, out_dir / "manoeuvring.png"))
-        elif sc.set_based:
-            fig = plotting.obstacle_figure(res, sc.guidance, out.metrics)
-            out.files.append(plotting.save_figure(fig, out_dir / "obstacle_avoidance.png"))
-        elif sc.guidance is not None:
-            fig = plotting.path_following_figure(res, out.metrics)
-            out.files.append(plotting.save_figure(fig, out_dir / "path_following.png"))
-    if animation and len(res.t) > 1:
-        from . import plotting
-        out.files.append(plotting.animate(res, out_dir / "animation.gif"))
-    extra = {"units": {k: v for k, v in res.units.items()},
-             "warnings": list(sc.warnings) + list(out.metrics.pop("warnings", []))}
-    out.files.insert(0, write_summary(out_dir, scenario=sc.name, status=res.status, message=res.message,
-                                      metrics=out.metrics, config=res.config, extra=extra))
+    if not interrupted:
+        try:
+            _write_figures(sc, out, out_dir, plots=plots, animation=animation, errors=errors)
+        except KeyboardInterrupt:
+            interrupted = "interrupted (Ctrl-C) while writing the figures"
+    try:
+        out.files.append(write_timeseries(out_dir, res))
+    except OSError:
+        raise
+    except BaseException as exc:                          # signals half logged: the states at least
+        if isinstance(exc, KeyboardInterrupt):
+            interrupted = interrupted or "interrupted (Ctrl-C) while writing timeseries.csv"
+        else:
+            errors.append(f"timeseries.csv: {type(exc).__name__}: {exc}")
+        try:
+            out.files.append(write_timeseries(out_dir, res, columns=["t", *res.state_names]))
+        except Exception:                                  # noqa: BLE001 - nothing more to keep
+            pass
+    if interrupted:
+        res.status, res.message = "interrupted", (res.message if res.status == "interrupted" else
+                                                  f"{interrupted}; {res.message}" if res.message else interrupted)
+    elif errors and res.ok:
+        res.status, res.message = "failed", "post-processing failed: " + "; ".join(errors)
+    out.warnings = list(sc.warnings) + list(out.metrics.pop("warnings", []))
+    joint_unit = res.units.get("phi_1", "rad")
+    try:
+        columns = timeseries_columns(res)
+        metric_units = {k: metric_unit(k, res.units, joint_unit=joint_unit) for k in out.metrics}
+    except Exception as exc:                                          # noqa: BLE001
+        columns, metric_units = ["t"], {}
+        errors.append(f"units: {type(exc).__name__}: {exc}")
+    extra = {"units": {"t": "s", **{c: res.units.get(c, "") for c in columns if c != "t"}},
+             "metric_units": metric_units,
+             "warnings": out.warnings}
+    if errors:
+        extra["post_processing_errors"] = errors
+    with _sigint_deferred():
+        out.files.insert(0, write_summary(out_dir, scenario=sc.name, status=res.status, message=res.message,
+                                          metrics=out.metrics, config=res.config, extra=extra))
+    if not interrupted:
+        try:
+            from .report import write_report
+            images = [f for f in out.files if Path(f).suffix in (".png", ".gif")]
+            out.files.append(write_report(out_dir, figures=images))
+        except KeyboardInterrupt:
+            pass
+        except Exception:                                             # noqa: BLE001 - the run is written
+            pass
     return out
+
+
+def _write_figures(sc: RunScenario, out: RunOutcome, out_dir: Path, *, plots: bool, animation: bool,
+                   errors: list[str]) -> None:
+    """The overview, the stack's figures and the animation, each written atomically; a figure
+    that cannot be drawn is named in ``errors`` and the others are still written."""
+    res = out.result
+    if len(res.t) < 2 or not (plots or animation):
+        return
+    from . import plotting
+
+    def save(filename: str, make) -> None:
+        try:
+            with atomic_path(out_dir / filename) as tmp:
+                make(tmp)
+            out.files.append(out_dir / filename)
+        except (KeyboardInterrupt, OSError):
+            raise
+        except Exception as exc:                                      # noqa: BLE001
+            errors.append(f"{filename}: {type(exc).__name__}: {exc}")
+
+    if plots:
+        save("overview.png", lambda tmp: plotting.save_figure(plotting.overview_figure(res), tmp))
+        figures = sc.stack_entry.figures
+        try:
+            listed = list(figures(sc, res, out.metrics)) if figures is not None else []
+        except Exception as exc:                                      # noqa: BLE001
+            listed = []
+            errors.append(f"figures: {type(exc).__name__}: {exc}")
+        for filename, fig in listed:
+            save(filename, lambda tmp, fig=fig: plotting.save_figure(fig, tmp))
+    if animation:
+        save("animation.gif", lambda tmp: plotting.animate(res, tmp))
+
+
+def _empty_result(loop, status: str, message: str) -> Result:
+    names = tuple(loop.state_names) if loop is not None else ()
+    dnames = tuple(loop.discrete_state_names) if loop is not None else ()
+    return Result(t=np.zeros(0), states=np.zeros((0, len(names))), state_names=names, status=status,
+                  message=message, discrete_names=dnames)
+
+
+def _simulate_interruptibly(sc: RunScenario, loop, progress) -> Result:
+    """``simulate()``, with Ctrl-C giving status "interrupted" and the grid computed so far.
+
+    Python-level integrators (SciPy's) stop at the interrupt. A compiled integrator cannot be
+    stopped from Python (the interrupt arrives only when it returns, and would lose its
+    result), so during one the first Ctrl-C is recorded and the complete result kept, marked
+    interrupted; a second Ctrl-C aborts at once.
+    """
+    import signal
+    import threading
+    if threading.current_thread() is not threading.main_thread() or not runs_compiled(loop, sc.solver):
+        return simulate(loop, sc.duration, output_step=sc.output_step, solver=sc.solver, progress=progress)
+    hits: list[float] = []
+
+    def on_sigint(signum, frame):
+        hits.append(time.perf_counter())
+        if len(hits) > 1:
+            raise KeyboardInterrupt
+        sys.stderr.write("\nuwsnake: interrupt: the compiled integrator stops when its run ends "
+                         "(Ctrl-C again to abort now)\n")
+
+    previous = signal.signal(signal.SIGINT, on_sigint)
+    try:
+        result = simulate(loop, sc.duration, output_step=sc.output_step, solver=sc.solver, progress=progress)
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    if hits:
+        what = "the simulation had finished" if result.ok else f"the run: {result.message}"
+        result.status = "interrupted"
+        result.message = f"interrupted (Ctrl-C) during the compiled simulation; {what}; figures skipped"
+    return result
+
+
+@contextlib.contextmanager
+def _sigint_deferred():
+    """Hold a Ctrl-C back while ``summary.json`` is written (milliseconds), then deliver it."""
+    import signal
+    import threading
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    hits = []
+    previous = signal.signal(signal.SIGINT, lambda signum, frame: hits.append(signum))
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    if hits:
+        raise KeyboardInterrupt

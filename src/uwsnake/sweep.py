@@ -9,17 +9,15 @@ from __future__ import annotations
 
 import copy
 import csv
-import math
 from pathlib import Path
 from typing import Any, Mapping
 
 
 from .io import write_summary
-from .parallel import counter, parallel_map
 from .scenarios.reader import ScenarioError, apply_override, parse_grid
 from .scenarios.run import RunScenario
 
-__all__ = ["parse_sweep", "run_sweep"]
+__all__ = ["parse_sweep", "run_sweep", "grid_dataset", "plot_sweep"]
 
 
 def parse_sweep(text: str) -> tuple[str, list[Any]]:
@@ -45,26 +43,25 @@ def _point(data: Mapping[str, Any], name: str, sets: list[tuple[str, Any]]) -> R
     return RunScenario.from_dict(d, name=name)
 
 
-def _run(args) -> dict[str, Any]:
-    from .runner import simulate_scenario
-    sc, sets = args
-    out = simulate_scenario(sc, block_outputs=True)
-    row = {k: v for k, v in sets}
-    row["status"] = out.result.status
-    row.update({k: v for k, v in out.metrics.items() if isinstance(v, (int, float)) and not isinstance(v, bool)})
-    return row
-
-
 def run_sweep(data: Mapping[str, Any], name: str, params: list[tuple[str, list[Any]]], out_dir: Path, *,
               metric: str = "mean_speed", jobs: int = 1) -> int:
-    """Run the grid, write sweep.csv, sweep.png and summary.json. Returns the exit status."""
+    """Run the grid in batched compiled calls (:func:`uwsnake.batch.simulate_batch`), write
+    sweep.csv, sweep.nc (every metric on the grid of the swept keys), sweep.png and summary.json.
+    Returns the exit status. ``jobs`` is kept for the command line; the batch uses every core."""
+    from .batch import BatchRun, outcomes_dataset, run_cells
     if not 1 <= len(params) <= 2:
         raise ScenarioError("--param: give one or two parameters to sweep")
     grid = [[(params[0][0], v)] for v in params[0][1]]
     if len(params) == 2:
         grid = [g + [(params[1][0], w)] for g in grid for w in params[1][1]]
-    scenarios = [(_point(data, name, g), g) for g in grid]            # validates every point first
-    rows = parallel_map(_run, scenarios, jobs=jobs, on_result=counter("sweep"))
+    scenarios = [_point(data, name, g) for g in grid]                   # validates every point first
+    outcomes = run_cells(scenarios)
+    rows = []
+    for g, out in zip(grid, outcomes):
+        row = {k: v for k, v in g}
+        row["status"] = out.result.status
+        row.update({k: v for k, v in out.metrics.items() if isinstance(v, (int, float)) and not isinstance(v, bool)})
+        rows.append(row)
     if metric not in rows[0]:
         raise ScenarioError(f"--metric {metric!r}: not a metric of this scenario; available: "
                             f"{', '.join(k for k in rows[0] if k not in dict(grid[0]) and k != 'status')}")
@@ -76,38 +73,80 @@ def run_sweep(data: Mapping[str, Any], name: str, params: list[tuple[str, list[A
         w.writeheader()
         for r in rows:
             w.writerow(r)
-    _figure(out_dir / "sweep.png", params, rows, metric, name)
+    ds = grid_dataset(outcomes_dataset([BatchRun(dict(g), sc, o) for g, sc, o in zip(grid, scenarios, outcomes)],
+                                       signals=[]), params)
+    ds.to_netcdf(out_dir / "sweep.nc", engine="scipy")
+    _figure(out_dir / "sweep.png", ds, metric, name)
     failed = [r for r in rows if r["status"] != "ok"]
     write_summary(out_dir, scenario=name, status="failed" if failed else "ok",
                   message="; ".join(f"{[(k, r[k]) for k, _ in params]}: failed" for r in failed),
                   metrics={"metric": metric, "rows": rows},
                   config={"parameters": [{"key": k, "values": v} for k, v in params]},
-                  extra={"files": ["sweep.csv", "sweep.png"]})
+                  extra={"files": ["sweep.csv", "sweep.nc", "sweep.png"]})
     return 1 if failed else 0
 
 
-def _figure(path: Path, params, rows, metric: str, name: str) -> None:
+def grid_dataset(ds, params: list[tuple[str, list[Any]]]):
+    """A batch Dataset (dimension ``run``) reshaped onto the grid of the swept keys: one dimension
+    per key (named by the dotted key, its values as coordinate), every metric a variable on it."""
+    import numpy as np
+    keep = [v for v in ds.data_vars if ds[v].dims == ("run",)]
+    shape = tuple(len(v) for _, v in params)
+    coords = {}
+    for k, values in params:
+        numeric = all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values)
+        coords[k] = np.asarray(values, dtype=float) if numeric else np.asarray([repr(v) if not isinstance(v, str)
+                                                                                 else v for v in values], dtype=object)
+    import xarray as xr
+    out = xr.Dataset({v: (tuple(k for k, _ in params), ds[v].values.reshape(shape), ds[v].attrs) for v in keep},
+                     coords=coords)
+    out.attrs.update(ds.attrs)
+    return out
+
+
+def plot_sweep(path: Path, metric: str, out: Path | None = None) -> Path:
+    """Plot ``metric`` from a sweep.nc (or gait_map.nc) written earlier, without re-running: ``out``
+    (default beside the file, ``<metric>.png``)."""
+    import xarray as xr
+    path = Path(path)
+    if not path.is_file():
+        raise ScenarioError(f"file = {str(path)!r}: no such sweep file")
+    try:
+        ds = xr.open_dataset(path, engine="scipy").load()
+    except (OSError, ValueError, TypeError) as exc:
+        raise ScenarioError(f"file = {str(path)!r}: not a sweep file written by uwsnake ({exc})") from None
+    if metric not in ds.data_vars:
+        raise ScenarioError(f"--metric {metric!r}: not in {path.name}; available: {', '.join(map(str, ds.data_vars))}")
+    out = Path(out) if out is not None else path.with_name(f"{metric}.png")
+    _figure(out, ds, metric, str(ds.attrs.get("scenario", path.stem)))
+    return out
+
+
+def _figure(path: Path, ds, metric: str, name: str) -> None:
+    """``metric`` over the first swept key (one line per value of the second, if any)."""
+    import numpy as np
     from matplotlib.figure import Figure
 
     from .plotting import save_figure
     fig = Figure(figsize=(6.4, 4.4), layout="constrained")
     ax = fig.add_subplot()
-    k0 = params[0][0]
-    numeric = all(isinstance(v, (int, float)) for v in params[0][1])
-    if len(params) == 1:
-        xs = [r[k0] for r in rows] if numeric else list(range(len(rows)))
-        ax.plot(xs, [r.get(metric, math.nan) for r in rows], "o-")
-        if not numeric:
-            ax.set_xticks(xs, [str(r[k0]) for r in rows])
-        ax.set_xlabel(k0)
+    dims = list(ds[metric].dims)
+    k0 = dims[0]
+    x = ds[k0].values
+    numeric = np.issubdtype(x.dtype, np.number)
+    xs = x if numeric else np.arange(len(x))
+    if len(dims) == 1:
+        ax.plot(xs, ds[metric].values, "o-")
     else:
-        k1 = params[1][0]
-        for v1 in params[1][1]:
-            sel = [r for r in rows if r[k1] == v1]
-            ax.plot([r[k0] for r in sel], [r.get(metric, math.nan) for r in sel], "o-", label=f"{k1} = {v1}")
+        k1 = dims[1]
+        for j, v1 in enumerate(ds[k1].values):
+            ax.plot(xs, ds[metric].values[:, j], "o-", label=f"{k1} = {v1}")
         ax.legend(fontsize=8)
-        ax.set_xlabel(k0)
-    ax.set_ylabel(metric)
+    if not numeric:
+        ax.set_xticks(xs, [str(v) for v in x])
+    ax.set_xlabel(k0)
+    unit = ds[metric].attrs.get("units", "")
+    ax.set_ylabel(f"{metric} [{unit}]" if unit else metric)
     ax.grid(alpha=0.3)
     ax.set_title(f"{name}: {metric}")
     save_figure(fig, path)

@@ -4,9 +4,11 @@
 as the code gave them before the redesign of issue 11; ``baseline_tight.json`` the same runs
 with the solver tolerances divided by ten (see ``record_baseline.py``). Their difference
 estimates the solver error of each metric. A metric passes when it is within ten times that
-estimate, and never tighter than the solver's own relative tolerance (1e-5 of the value, plus
-1e-8 absolute): what a correct reimplementation at the same tolerances can be held to. A change
-that moves a result by more shows here at once.
+estimate, and never tighter than the solver's own tolerances (rtol = atol = 1e-5: 1e-5 of the
+value plus 1e-5): what a correct reimplementation at the same tolerances — another step sequence,
+another method for the stiff loops — can be held to. A change that moves a result by more shows
+here at once. Scenarios added after the redesign (``los-straight-line``) were recorded when they
+were added.
 """
 
 from __future__ import annotations
@@ -23,7 +25,7 @@ BASE = json.loads(BASELINE.read_text())
 TIGHT_BASE = json.loads(TIGHT.read_text()) if TIGHT.exists() else {}
 SAFETY = 10.0
 RTOL = 1e-5
-ATOL = 1e-8
+ATOL = 1e-5
 
 
 def _pairs(a, b):

@@ -35,8 +35,9 @@ def lookahead_bound(X: float, Y: float, v_min: float, v_max: float, v_c_max: flo
 
 def check_ilos(sc: RunScenario) -> dict[str, Any]:
     """Evaluate (3.14) and (3.15) for an integral-LOS scenario."""
-    if sc.guidance is None:
-        raise ScenarioError("guidance: check-ilos needs a scenario with [guidance] kind = \"integral_los\"")
+    if sc.stack != "integral_los":
+        raise ScenarioError(f"guidance.kind = {sc.stack!r}: check-ilos needs a scenario with [guidance] "
+                            "kind = \"integral_los\" (Theorem 3.1)")
     g, p = sc.guidance, sc.robot
     amp, _ = control_oriented_gait(sc)
     v_avg = float(relative_forward_speed(p, amplitude=amp, frequency=sc.gait.frequency, profile=sc.gait.profile,
@@ -54,7 +55,7 @@ def check_ilos(sc: RunScenario) -> dict[str, Any]:
     d_min = lookahead_bound(X, Y, v_min, v_max, v_c_max, g.integral_gain)
     c, s = math.cos(g.direction), math.sin(g.direction)
     v_cross = -s * sc.current[0] + c * sc.current[1]
-    v_rel = 0.5 * (v_min + v_max)
+    v_rel = 0.5 * (v_min + v_max)          # the design speed at which (3.15) is evaluated here
     out: dict[str, Any] = {
         "scenario": sc.name, "v_min": v_min, "v_max": v_max, "v_c_max": v_c_max,
         "speed_source": "scenario" if g.v_min is not None else "averaging (2.63)",
@@ -65,6 +66,7 @@ def check_ilos(sc: RunScenario) -> dict[str, Any]:
         "assumption_9": bool(v_min > v_c_max),
     }
     out["conditions_hold"] = bool(out["sigma_ok"] and out["delta_ok"] and out["assumption_9"])
+    out["crab_angle_speed"] = v_rel
     try:
         out["crab_angle"] = crab_angle(v_rel, v_cross)
         out["y_int_equilibrium"] = ilos_equilibrium(v_rel, v_cross, lookahead=g.lookahead,

@@ -5,15 +5,27 @@ the robot (m), the value ``h(p)`` and the gradient ``dh_pᵀ = ∇h(p)``; the ta
 ``[[0, 1], [−1, 0]] ∇h``. This module provides
 
 - :class:`AbstractImplicitPath`, the contract: ``h``, ``gradient``, ``hessian``, ``distance``,
-  ``describe`` (and a vectorised ``fields``);
+  ``describe`` (and a vectorised ``fields``), and :meth:`~AbstractImplicitPath.path_kernel`,
+  the path's compiled functions for the guidance kernel;
 - the paths of Section 4.3.2: :class:`ImplicitLine` (the straight line ``h = p_y`` by default),
   :class:`Circle` (``h = p_y² + (p_x − 4)² − 9``) and :class:`Sinusoid`
-  (``h = p_y − 2 sin(2π p_x / 12)``);
+  (``h = p_y − 2 sin(2π p_x / 12)``). Their equations live once, in the compiled kernels
+  :func:`line_fields`, :func:`circle_fields` and :func:`sinusoid_fields` (dispatched by
+  :func:`builtin_path_fields` on the kind code in ``prm[0]``); the Python methods call them;
 - :class:`ExpressionPath`, where ``h`` is a text expression in ``p_x`` and ``p_y`` from a
   scenario file. The text is parsed with :func:`ast.parse` into a syntax tree that is checked
-  against a whitelist and converted into this module's own small expression tree; it is never
-  compiled or executed. The gradient and Hessian are exact symbolic derivatives of that tree;
+  against a whitelist and converted into a SymPy expression; it is never compiled or executed.
+  SymPy differentiates it; numba source for ``h``, ∇h and the Hessian is printed from the
+  SymPy expressions (:meth:`ExpressionPath.kernel_source`);
 - :func:`path_from_mapping`, which reads a ``[guidance.path]`` scenario table.
+
+**Compiled path functions.** Every compiled path has the two functions
+
+    ``path_h(p_x, p_y, prm) -> h``  and  ``path_fields(p_x, p_y, prm, out)``
+
+with ``out = [h, ∂h/∂p_x, ∂h/∂p_y, ∂²h/∂p_x², ∂²h/∂p_x∂p_y, ∂²h/∂p_y²]`` (6 floats) and ``prm``
+the path's parameter vector (:class:`PathKernel`); ``prm[0]`` is a kind code
+(:data:`KIND_LINE`, :data:`KIND_CIRCLE`, :data:`KIND_SINUSOID`, :data:`KIND_EXPRESSION`).
 
 Units: positions and distances in m; ``h`` has the units of the expression (m for a line and
 the sinusoid, m² for the circle), its gradient those units per m, its Hessian per m².
@@ -22,24 +34,37 @@ the sinusoid, m² for the circle), its gradient those units per m, its Hessian p
 from __future__ import annotations
 
 import ast
+import functools
 import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, Callable
 
 import numpy as np
+import sympy as sp
+from sympy.printing.precedence import PRECEDENCE
+from sympy.printing.str import StrPrinter
+
+from ..sim.kernel import compile_source, njit
 
 if TYPE_CHECKING:  # imported lazily at run time: the scenario package imports the blocks
     from ..scenarios.reader import TableReader
 
-__all__ = ["AbstractImplicitPath", "ImplicitLine", "Circle", "Sinusoid", "ExpressionPath",
-           "PATH_KINDS", "path_from_mapping", "MAX_EXPRESSION_LENGTH"]
+__all__ = ["AbstractImplicitPath", "ImplicitLine", "Circle", "Sinusoid", "ExpressionPath", "PathKernel",
+           "PATH_KINDS", "path_from_mapping", "MAX_EXPRESSION_LENGTH", "KIND_LINE", "KIND_CIRCLE",
+           "KIND_SINUSOID", "KIND_EXPRESSION", "line_fields", "circle_fields", "sinusoid_fields",
+           "builtin_path_fields", "builtin_path_h", "builtin_path_fields_many"]
 
 #: Longest accepted text of an :class:`ExpressionPath` (characters).
 MAX_EXPRESSION_LENGTH = 500
 _MAX_SYNTAX_DEPTH = 200       # nesting depth of the parsed expression
-_MAX_TREE_DEPTH = 400         # depth of h and its derivative trees (keeps recursion far from the limit)
+_MAX_TREE_DEPTH = 400         # depth of h and its derivatives (keeps recursion far from the limit)
 _MAX_TREE_SIZE = 200_000      # nodes of h and its derivatives, shared subtrees counted each time
+_MAX_FIRST_SIZE = 6_000       # nodes of h and ∇h (same count): bounds the time SymPy takes for the Hessian
+_MAX_INLINE_DEPTH = 40        # nesting of one generated statement (deeper nodes become temporaries)
+
+#: Kind codes, ``prm[0]`` of a compiled path's parameter vector.
+KIND_LINE, KIND_CIRCLE, KIND_SINUSOID, KIND_EXPRESSION = 0.0, 1.0, 2.0, 3.0
 
 
 def _finite(key: str, value: Any, allowed: str = "a finite number", ok: Callable[[float], bool] | None = None) -> float:
@@ -63,7 +88,29 @@ def _finite_pair(key: str, value: Any) -> tuple[float, float]:
     return float(value[0]), float(value[1])
 
 
+
 # ====================================================================================== the contract
+@dataclass(frozen=True, eq=False)
+class PathKernel:
+    """The compiled functions of a path (see the module docstring for their signatures).
+
+    Attributes
+    ----------
+    params : ndarray
+        ``prm``, the path's parameter vector (``prm[0]`` is the kind code).
+    h, fields
+        ``path_h(p_x, p_y, prm) -> float`` and ``path_fields(p_x, p_y, prm, out)``: module-level
+        njit functions, or the names of functions defined in ``source``.
+    source : str
+        Generated Python source defining the functions named by strings ("" for none).
+    """
+
+    params: np.ndarray
+    h: Any
+    fields: Any
+    source: str = ""
+
+
 class AbstractImplicitPath(ABC):
     """A planar path ``P = {p ∈ R² : h(p) = 0}`` (thesis Section 4.2.2, Stage 3).
 
@@ -118,6 +165,15 @@ class AbstractImplicitPath(ABC):
     def _h_many(self, points: np.ndarray) -> np.ndarray:
         """``h`` only, at points of shape (n, 2) (used by the ray search of the distance)."""
         return self.fields(points)[0]
+
+    def path_kernel(self) -> "PathKernel | None":
+        """The path's compiled functions (:class:`PathKernel`), or None for a Python-only path.
+
+        The guidance kernel of :class:`~uwsnake.guidance.vector_field.PathFollowingGuidance`
+        calls them; a path without them can be evaluated from Python but not followed by the
+        compiled guidance. The built-in kinds and :class:`ExpressionPath` have them.
+        """
+        return None
 
     def distance(self, p) -> float:
         """Distance from ``p`` to the path (m), signed by ``h(p)``; NaN if it cannot be found.
@@ -265,15 +321,151 @@ def _project(path: AbstractImplicitPath, q: np.ndarray, p: np.ndarray, *, step_c
     return q, ok
 
 
-# ====================================================================================== built-in paths
+
+# ====================================================================================== compiled built-in paths
+# prm layouts (the kind code first):
+#   line      [KIND_LINE, x0, y0, cos γ, sin γ]
+#   circle    [KIND_CIRCLE, c_x, c_y, r]
+#   sinusoid  [KIND_SINUSOID, A, k = 2π/λ, phase, offset]
+@njit
+def line_fields(px, py, prm, out):  # pragma: no cover - compiled
+    """The straight line ``h = −sin γ (p_x − x₀) + cos γ (p_y − y₀)`` (m), ∇h = [−sin γ, cos γ], Hessian 0.
+
+    ``prm = [KIND_LINE, x₀ (m), y₀ (m), cos γ, sin γ]``; fills ``out`` (6 floats, see the module docstring).
+    """
+    c = prm[3]
+    s = prm[4]
+    out[0] = -s * (px - prm[1]) + c * (py - prm[2])
+    out[1] = -s
+    out[2] = c
+    out[3] = 0.0
+    out[4] = 0.0
+    out[5] = 0.0
+
+
+@njit
+def circle_fields(px, py, prm, out):  # pragma: no cover - compiled
+    """The circle ``h = (p_x − c_x)² + (p_y − c_y)² − r²`` (m²), ∇h = 2 (p − c), Hessian 2 I.
+
+    ``prm = [KIND_CIRCLE, c_x (m), c_y (m), r (m)]``; fills ``out`` (6 floats).
+    """
+    dx = px - prm[1]
+    dy = py - prm[2]
+    r = prm[3]
+    out[0] = dx * dx + dy * dy - r * r
+    out[1] = 2.0 * dx
+    out[2] = 2.0 * dy
+    out[3] = 2.0
+    out[4] = 0.0
+    out[5] = 2.0
+
+
+@njit
+def sinusoid_fields(px, py, prm, out):  # pragma: no cover - compiled
+    """The sine wave ``h = p_y − offset − A sin(k p_x + phase)`` (m), k = 2π/λ.
+
+    ∇h = [−A k cos(k p_x + phase), 1], ∂²h/∂p_x² = A k² sin(k p_x + phase), other second
+    derivatives 0. ``prm = [KIND_SINUSOID, A (m), k (rad/m), phase (rad), offset (m)]``.
+    """
+    a = prm[1]
+    k = prm[2]
+    arg = k * px + prm[3]
+    s = math.sin(arg)
+    c = math.cos(arg)
+    out[0] = py - prm[4] - a * s
+    out[1] = -a * k * c
+    out[2] = 1.0
+    out[3] = a * k * k * s
+    out[4] = 0.0
+    out[5] = 0.0
+
+
+@njit
+def builtin_path_fields(px, py, prm, out):  # pragma: no cover - compiled
+    """``out = [h, h_x, h_y, h_xx, h_xy, h_yy]`` of the built-in path whose kind code is ``prm[0]``."""
+    kind = prm[0]
+    if kind == 0.0:
+        line_fields(px, py, prm, out)
+    elif kind == 1.0:
+        circle_fields(px, py, prm, out)
+    elif kind == 2.0:
+        sinusoid_fields(px, py, prm, out)
+    else:
+        raise ValueError("builtin_path_fields: unknown path kind code in prm[0]")
+
+
+@njit
+def builtin_path_h(px, py, prm):  # pragma: no cover - compiled
+    """``h(p)`` of the built-in path ``prm`` (the first entry of :func:`builtin_path_fields`)."""
+    f = np.empty(6)
+    builtin_path_fields(px, py, prm, f)
+    return f[0]
+
+
+@njit
+def builtin_path_fields_many(q, prm, hv, grad, hess):  # pragma: no cover - compiled
+    """:func:`builtin_path_fields` at the rows of ``q`` (n, 2): ``hv`` (n,), ``grad`` (n, 2), ``hess`` (n, 2, 2)."""
+    f = np.empty(6)
+    for i in range(q.shape[0]):
+        builtin_path_fields(q[i, 0], q[i, 1], prm, f)
+        hv[i] = f[0]
+        grad[i, 0] = f[1]
+        grad[i, 1] = f[2]
+        hess[i, 0, 0] = f[3]
+        hess[i, 0, 1] = f[4]
+        hess[i, 1, 0] = f[4]
+        hess[i, 1, 1] = f[5]
+
+
+class _BuiltinPath(AbstractImplicitPath):
+    """The Python methods of a built-in path: each calls the compiled :func:`builtin_path_fields`."""
+
+    def _params(self) -> np.ndarray:      # pragma: no cover - abstract
+        raise NotImplementedError
+
+    @property
+    def _prm(self) -> np.ndarray:
+        prm = self.__dict__.get("_prm_cache")
+        if prm is None:
+            prm = np.ascontiguousarray(self._params(), dtype=np.float64)
+            object.__setattr__(self, "_prm_cache", prm)
+        return prm
+
+    def _f(self, p) -> np.ndarray:
+        out = np.empty(6)
+        builtin_path_fields(float(p[0]), float(p[1]), self._prm, out)
+        return out
+
+    def path_kernel(self) -> PathKernel:
+        return PathKernel(self._prm.copy(), builtin_path_h, builtin_path_fields)
+
+    def h(self, p) -> float:
+        return float(builtin_path_h(float(p[0]), float(p[1]), self._prm))
+
+    def gradient(self, p) -> np.ndarray:
+        f = self._f(p)
+        return np.array([f[1], f[2]])
+
+    def hessian(self, p) -> np.ndarray:
+        f = self._f(p)
+        return np.array([[f[3], f[4]], [f[4], f[5]]])
+
+    def fields(self, points):
+        q = np.ascontiguousarray(np.asarray(points, dtype=np.float64).reshape(-1, 2))
+        n = q.shape[0]
+        hv, grad, hess = np.empty(n), np.empty((n, 2)), np.empty((n, 2, 2))
+        builtin_path_fields_many(q, self._prm, hv, grad, hess)
+        return hv, grad, hess
+
+
 @dataclass(frozen=True)
-class ImplicitLine(AbstractImplicitPath):
+class ImplicitLine(_BuiltinPath):
     """The straight line through ``point`` with direction angle ``direction`` (rad from the x axis).
 
     ``h(p) = −sin γ (p_x − x₀) + cos γ (p_y − y₀)``: the signed distance, positive to the left
     of the direction of travel (the cross-track error of :class:`~uwsnake.guidance.paths.StraightLine`).
     The default is the straight path of Section 4.3.2, ``h(p) = p_y`` (the x axis, travelled
-    towards +x).
+    towards +x). Compiled: :func:`line_fields`.
 
     Parameters
     ----------
@@ -290,25 +482,9 @@ class ImplicitLine(AbstractImplicitPath):
         object.__setattr__(self, "point", _finite_pair("point", self.point))
         object.__setattr__(self, "direction", _finite("direction", self.direction, "a finite number (rad)"))
 
-    def _cs(self) -> tuple[float, float]:
-        return math.cos(self.direction), math.sin(self.direction)
-
-    def h(self, p) -> float:
-        c, s = self._cs()
-        return -s * (float(p[0]) - self.point[0]) + c * (float(p[1]) - self.point[1])
-
-    def gradient(self, p) -> np.ndarray:
-        c, s = self._cs()
-        return np.array([-s, c])
-
-    def hessian(self, p) -> np.ndarray:
-        return np.zeros((2, 2))
-
-    def fields(self, points):
-        q = np.asarray(points, dtype=float).reshape(-1, 2)
-        c, s = self._cs()
-        hv = -s * (q[:, 0] - self.point[0]) + c * (q[:, 1] - self.point[1])
-        return hv, np.tile([-s, c], (len(q), 1)), np.zeros((len(q), 2, 2))
+    def _params(self) -> np.ndarray:
+        return np.array([KIND_LINE, self.point[0], self.point[1], math.cos(self.direction),
+                         math.sin(self.direction)])
 
     def distance(self, p) -> float:
         """Signed distance, exact: ``h(p)`` itself (left positive), m."""
@@ -319,11 +495,11 @@ class ImplicitLine(AbstractImplicitPath):
 
 
 @dataclass(frozen=True)
-class Circle(AbstractImplicitPath):
+class Circle(_BuiltinPath):
     """The circle ``h(p) = (p_x − c_x)² + (p_y − c_y)² − r²`` (h in m², negative inside).
 
     Section 4.3.2 uses ``h(p) = p_y² + (p_x − 4)² − 9``: ``Circle((4, 0), 3)``. With (4.7) the
-    tangent ``[[0, 1], [−1, 0]] ∇h`` runs clockwise.
+    tangent ``[[0, 1], [−1, 0]] ∇h`` runs clockwise. Compiled: :func:`circle_fields`.
 
     Parameters
     ----------
@@ -341,21 +517,8 @@ class Circle(AbstractImplicitPath):
         object.__setattr__(self, "radius", _finite("radius", self.radius, "a finite number > 0 (m)",
                                                     lambda v: v > 0))
 
-    def h(self, p) -> float:
-        dx, dy = float(p[0]) - self.centre[0], float(p[1]) - self.centre[1]
-        return dx * dx + dy * dy - self.radius ** 2
-
-    def gradient(self, p) -> np.ndarray:
-        return np.array([2.0 * (float(p[0]) - self.centre[0]), 2.0 * (float(p[1]) - self.centre[1])])
-
-    def hessian(self, p) -> np.ndarray:
-        return np.array([[2.0, 0.0], [0.0, 2.0]])
-
-    def fields(self, points):
-        q = np.asarray(points, dtype=float).reshape(-1, 2)
-        d = q - np.asarray(self.centre)
-        return (d[:, 0] ** 2 + d[:, 1] ** 2 - self.radius ** 2, 2.0 * d,
-                np.broadcast_to(2.0 * np.eye(2), (len(q), 2, 2)).copy())
+    def _params(self) -> np.ndarray:
+        return np.array([KIND_CIRCLE, self.centre[0], self.centre[1], self.radius])
 
     def distance(self, p) -> float:
         """Signed distance, exact: ``|p − c| − r`` (negative inside), m."""
@@ -366,11 +529,11 @@ class Circle(AbstractImplicitPath):
 
 
 @dataclass(frozen=True)
-class Sinusoid(AbstractImplicitPath):
+class Sinusoid(_BuiltinPath):
     """The sine wave ``h(p) = p_y − offset − A sin(2π p_x / λ + phase)`` (h in m).
 
     Section 4.3.2 uses ``h(p) = p_y − 2 sin(2π p_x / 12)``: ``Sinusoid(2, 12)``. The sign of h
-    is positive above the curve (left of travel towards +x).
+    is positive above the curve (left of travel towards +x). Compiled: :func:`sinusoid_fields`.
 
     Parameters
     ----------
@@ -402,31 +565,18 @@ class Sinusoid(AbstractImplicitPath):
         """k = 2π / λ, rad/m."""
         return 2.0 * math.pi / self.wavelength
 
+    def _params(self) -> np.ndarray:
+        return np.array([KIND_SINUSOID, self.amplitude, self.wavenumber, self.phase, self.offset])
+
     def curve(self, x):
-        """``y = offset + A sin(k x + phase)`` of the curve at abscissa ``x`` (m); works on arrays."""
-        return self.offset + self.amplitude * np.sin(self.wavenumber * np.asarray(x, dtype=float) + self.phase)
+        """``y = offset + A sin(k x + phase)`` of the curve at abscissa ``x`` (m); works on arrays.
 
-    def h(self, p) -> float:
-        return float(p[1]) - self.offset - self.amplitude * math.sin(self.wavenumber * float(p[0]) + self.phase)
-
-    def gradient(self, p) -> np.ndarray:
-        k = self.wavenumber
-        return np.array([-self.amplitude * k * math.cos(k * float(p[0]) + self.phase), 1.0])
-
-    def hessian(self, p) -> np.ndarray:
-        k = self.wavenumber
-        return np.array([[self.amplitude * k * k * math.sin(k * float(p[0]) + self.phase), 0.0], [0.0, 0.0]])
-
-    def fields(self, points):
-        q = np.asarray(points, dtype=float).reshape(-1, 2)
-        k, a = self.wavenumber, self.amplitude
-        arg = k * q[:, 0] + self.phase
-        s, c = np.sin(arg), np.cos(arg)
-        n = len(q)
-        grad = np.stack([-a * k * c, np.ones(n)], axis=1)
-        hess = np.zeros((n, 2, 2))
-        hess[:, 0, 0] = a * k * k * s
-        return q[:, 1] - self.offset - a * s, grad, hess
+        Evaluated as ``−h(x, 0)`` with the compiled kernel (exactly ``offset + A sin(k x + phase)``).
+        """
+        xa = np.asarray(x, dtype=float)
+        q = np.column_stack([xa.ravel(), np.zeros(xa.size)])
+        y = -self.fields(q)[0]
+        return y.reshape(xa.shape) if xa.ndim else float(y[0])
 
     def distance(self, p) -> float:
         """Signed distance (positive above the curve), m, by a global search along x.
@@ -436,7 +586,8 @@ class Sinusoid(AbstractImplicitPath):
         interval (at least 64 samples per wavelength, at most 8 193 samples), and the three
         best local minima are refined by a bracketed root search (Brent) of its derivative;
         the smallest wins. Exact up to rounding unless the interval holds more than about
-        128 wavelengths (|h| > 64 λ), where the sampling is coarser.
+        128 wavelengths (|h| > 64 λ), where the sampling is coarser. ``f(x) = −h(x, 0)`` and
+        ``f'(x) = −∂h/∂p_x(x, 0)`` come from the compiled kernel.
         """
         from scipy.optimize import brentq, minimize_scalar
 
@@ -447,15 +598,15 @@ class Sinusoid(AbstractImplicitPath):
         if hp == 0.0:
             return 0.0
         w = abs(hp)
-        k, a, ph = self.wavenumber, self.amplitude, self.phase
+        prm, f = self._prm, np.empty(6)
 
         def dphi(x: float) -> float:      # half the derivative of |q(x) − p|²
-            y = self.offset + a * math.sin(k * x + ph)
-            return (x - px) + (y - py) * a * k * math.cos(k * x + ph)
+            builtin_path_fields(x, 0.0, prm, f)
+            return (x - px) + (-f[0] - py) * -f[1]
 
         def phi(x: float) -> float:
-            y = self.offset + a * math.sin(k * x + ph)
-            return (x - px) ** 2 + (y - py) ** 2
+            builtin_path_fields(x, 0.0, prm, f)
+            return (x - px) ** 2 + (-f[0] - py) ** 2
 
         n = int(min(max(math.ceil(2.0 * w / (self.wavelength / 64.0)) + 1, 65), 8193))
         xs = np.linspace(px - w, px + w, n)
@@ -480,231 +631,45 @@ class Sinusoid(AbstractImplicitPath):
                 "phase": self.phase, "offset": self.offset}
 
 
-# ====================================================================================== expression trees
-# A small immutable tree: numbers, the two variables, + − × ÷ ^, negation and one-argument
-# functions. Each node evaluates itself on floats (``ev``, with ``math``; where the value is not
-# finite it returns nan or ±inf instead of raising) and on arrays (``vec``, with NumPy), and
-# differentiates itself (``diff``). The constructors ``_add`` … ``_call`` fold numbers and drop
-# 0 and 1 terms, so derivative trees stay small.
-_VARIABLES = ("p_x", "p_y")
+# ====================================================================================== expression paths
+# The whitelisted syntax tree becomes a SymPy expression in the real symbols p_x, p_y
+# (numbers folded with float arithmetic as they are read). SymPy differentiates it. The six
+# expressions h, h_x, h_y, h_xx, h_xy, h_yy are then linearised into one straight-line program
+# (every subexpression used twice, or nested deeper than _MAX_INLINE_DEPTH, becomes a
+# temporary) of a few operation kinds; that program is printed as numba source (the compiled
+# path functions) and, without generating any code, turned into NumPy closures (the Python
+# methods h, gradient, hessian, fields). Both evaluate the same operations in the same order.
+_X = sp.Symbol("p_x", real=True)
+_Y = sp.Symbol("p_y", real=True)
+_VARIABLES = {"p_x": _X, "p_y": _Y}
 
 
-class _Node:
-    __slots__ = ()
-    prec = 100                                           # printing precedence
+class _Abs(sp.Function):
+    """``abs(u)`` of an expression: derivative ``sign(u)`` (0 at u = 0), second derivative 0.
 
-    def ev(self, x: float, y: float) -> float:           # pragma: no cover - abstract
-        raise NotImplementedError
+    SymPy's own ``Abs`` differentiates through ``re``/``im`` when it cannot prove its argument
+    real; this one keeps the rule of the former hand-written differentiator.
+    """
 
-    def vec(self, x: np.ndarray, y: np.ndarray):         # pragma: no cover - abstract
-        raise NotImplementedError
+    nargs = 1
 
-    def diff(self, var: str) -> "_Node":                 # pragma: no cover - abstract
-        raise NotImplementedError
+    def fdiff(self, argindex=1):
+        return _Sign(self.args[0])
 
-    def children(self) -> tuple["_Node", ...]:
-        return ()
 
+class _Sign(sp.Function):
+    """``sign(u)`` (the derivative of :class:`_Abs`); its derivative is taken as 0."""
 
-@dataclass(frozen=True, slots=True)
-class _Num(_Node):
-    value: float
+    nargs = 1
 
-    def ev(self, x, y):
-        return self.value
+    def fdiff(self, argindex=1):
+        return sp.S.Zero
 
-    def vec(self, x, y):
-        return np.float64(self.value)
 
-    def diff(self, var):
-        return _ZERO
+class _Rejected(Exception):
+    """Why an expression is not accepted (the caller adds the key and the text)."""
 
-    @property
-    def prec(self):  # a negative number prints like a negation
-        return 3 if (self.value < 0 or math.copysign(1.0, self.value) < 0) else 100
 
-    def __str__(self) -> str:
-        v = self.value
-        if math.isfinite(v) and v.is_integer() and abs(v) < 1e16:
-            return str(int(v))
-        return repr(v)
-
-
-@dataclass(frozen=True, slots=True)
-class _Var(_Node):
-    name: str
-
-    def ev(self, x, y):
-        return x if self.name == "p_x" else y
-
-    def vec(self, x, y):
-        return x if self.name == "p_x" else y
-
-    def diff(self, var):
-        return _ONE if var == self.name else _ZERO
-
-    def __str__(self) -> str:
-        return self.name
-
-
-_ZERO, _ONE = _Num(0.0), _Num(1.0)
-
-
-@dataclass(frozen=True, slots=True)
-class _Neg(_Node):
-    arg: _Node
-    prec = 3
-
-    def ev(self, x, y):
-        return -self.arg.ev(x, y)
-
-    def vec(self, x, y):
-        return -self.arg.vec(x, y)
-
-    def diff(self, var):
-        return _neg(self.arg.diff(var))
-
-    def children(self):
-        return (self.arg,)
-
-    def __str__(self) -> str:
-        return "-" + _wrap(self.arg, self.prec)
-
-
-@dataclass(frozen=True, slots=True)
-class _Bin(_Node):
-    a: _Node
-    b: _Node
-    symbol = "?"
-
-    def children(self):
-        return (self.a, self.b)
-
-    def __str__(self) -> str:
-        # left-associative operators; ** is right-associative and binds tighter than unary minus on its left
-        if self.symbol == "**":
-            left = _wrap(self.a, self.prec + 1)
-            right = _wrap(self.b, 3)
-        else:
-            left = _wrap(self.a, self.prec)
-            right = _wrap(self.b, self.prec + 1)
-        sep = " " if self.symbol in "+-" else ""
-        return f"{left}{sep}{self.symbol}{sep}{right}"
-
-
-def _wrap(node: _Node, prec: int) -> str:
-    text = str(node)
-    return f"({text})" if node.prec < prec else text
-
-
-class _Add(_Bin):
-    __slots__ = ()
-    symbol, prec = "+", 1
-
-    def ev(self, x, y):
-        return self.a.ev(x, y) + self.b.ev(x, y)
-
-    def vec(self, x, y):
-        return self.a.vec(x, y) + self.b.vec(x, y)
-
-    def diff(self, var):
-        return _add(self.a.diff(var), self.b.diff(var))
-
-
-class _Sub(_Bin):
-    __slots__ = ()
-    symbol, prec = "-", 1
-
-    def ev(self, x, y):
-        return self.a.ev(x, y) - self.b.ev(x, y)
-
-    def vec(self, x, y):
-        return self.a.vec(x, y) - self.b.vec(x, y)
-
-    def diff(self, var):
-        return _sub(self.a.diff(var), self.b.diff(var))
-
-
-class _Mul(_Bin):
-    __slots__ = ()
-    symbol, prec = "*", 2
-
-    def ev(self, x, y):
-        return self.a.ev(x, y) * self.b.ev(x, y)
-
-    def vec(self, x, y):
-        return self.a.vec(x, y) * self.b.vec(x, y)
-
-    def diff(self, var):
-        return _add(_mul(self.a.diff(var), self.b), _mul(self.a, self.b.diff(var)))
-
-
-class _Div(_Bin):
-    __slots__ = ()
-    symbol, prec = "/", 2
-
-    def ev(self, x, y):
-        return _safe_div(self.a.ev(x, y), self.b.ev(x, y))
-
-    def vec(self, x, y):
-        return self.a.vec(x, y) / self.b.vec(x, y)
-
-    def diff(self, var):
-        da, db = self.a.diff(var), self.b.diff(var)
-        if _is_zero(db):                                  # (a/b)' = a'/b for constant b
-            return _div(da, self.b)
-        # (a/b)' = a'/b − a b' / b²
-        return _sub(_div(da, self.b), _div(_mul(self.a, db), _pow(self.b, _Num(2.0))))
-
-
-class _Pow(_Bin):
-    __slots__ = ()
-    symbol, prec = "**", 4
-
-    def ev(self, x, y):
-        return _safe_pow(self.a.ev(x, y), self.b.ev(x, y))
-
-    def vec(self, x, y):
-        return np.power(self.a.vec(x, y), self.b.vec(x, y))
-
-    def diff(self, var):
-        a, b = self.a, self.b
-        da, db = a.diff(var), b.diff(var)
-        if _is_zero(db):                                  # (a^c)' = c a^(c−1) a'
-            if _is_zero(da):
-                return _ZERO
-            return _mul(_mul(b, _pow(a, _sub(b, _ONE))), da)
-        if _is_zero(da):                                  # (c^b)' = c^b log(c) b'
-            return _mul(_mul(self, _call("log", a)), db)
-        # general a^b = exp(b log a): (a^b)' = a^b (b' log a + b a' / a)
-        return _mul(self, _add(_mul(db, _call("log", a)), _div(_mul(b, da), a)))
-
-
-@dataclass(frozen=True, slots=True)
-class _Call(_Node):
-    name: str
-    arg: _Node
-
-    def ev(self, x, y):
-        return _FUNCTIONS[self.name][0](self.arg.ev(x, y))
-
-    def vec(self, x, y):
-        return _FUNCTIONS[self.name][1](self.arg.vec(x, y))
-
-    def diff(self, var):
-        du = self.arg.diff(var)
-        if _is_zero(du):
-            return _ZERO
-        return _mul(_FUNCTIONS[self.name][2](self.arg), du)
-
-    def children(self):
-        return (self.arg,)
-
-    def __str__(self) -> str:
-        return f"{self.name}({self.arg})"
-
-
-# ---------------------------------------------------------------- scalar evaluation that never raises
 def _safe_div(a: float, b: float) -> float:
     try:
         return a / b
@@ -736,148 +701,60 @@ def _safe(fn: Callable[[float], float], overflow: Callable[[float], float] = lam
     return wrapped
 
 
-def _sign(u: float) -> float:
-    if math.isnan(u):
-        return math.nan
-    return 0.0 if u == 0.0 else math.copysign(1.0, u)
-
-
 _signed_inf = (lambda u: math.copysign(math.inf, u))
 
-#: name -> (scalar function, array function, derivative f'(u) as a tree). ``sign`` is internal
-#: (the derivative of abs) and cannot be written in an expression.
-_FUNCTIONS: dict[str, tuple[Callable, Callable, Callable[[_Node], _Node]]] = {
-    "sin": (_safe(math.sin), np.sin, lambda u: _call("cos", u)),
-    "cos": (_safe(math.cos), np.cos, lambda u: _neg(_call("sin", u))),
-    "tan": (_safe(math.tan), np.tan, lambda u: _add(_ONE, _pow(_call("tan", u), _Num(2.0)))),
-    "exp": (_safe(math.exp), np.exp, lambda u: _call("exp", u)),
-    "log": (_safe(math.log, domain=lambda u: -math.inf if u == 0.0 else math.nan), np.log,
-            lambda u: _div(_ONE, u)),
-    "sqrt": (_safe(math.sqrt), np.sqrt, lambda u: _div(_Num(0.5), _call("sqrt", u))),
-    "atan": (_safe(math.atan), np.arctan, lambda u: _div(_ONE, _add(_ONE, _pow(u, _Num(2.0))))),
-    "sinh": (_safe(math.sinh, overflow=_signed_inf), np.sinh, lambda u: _call("cosh", u)),
-    "cosh": (_safe(math.cosh), np.cosh, lambda u: _call("sinh", u)),
-    "tanh": (_safe(math.tanh), np.tanh, lambda u: _sub(_ONE, _pow(_call("tanh", u), _Num(2.0)))),
-    # abs: derivative sign(u) (undefined at u = 0, where 0 is used), second derivative 0
-    "abs": (abs, np.abs, lambda u: _call("sign", u)),
-    "sign": (_sign, np.sign, lambda u: _ZERO),
+#: name -> (SymPy function, float function used to fold a numeric argument)
+_FUNCTIONS: dict[str, tuple[Any, Callable[[float], float]]] = {
+    "sin": (sp.sin, _safe(math.sin)), "cos": (sp.cos, _safe(math.cos)), "tan": (sp.tan, _safe(math.tan)),
+    "exp": (sp.exp, _safe(math.exp)),
+    "log": (sp.log, _safe(math.log, domain=lambda u: -math.inf if u == 0.0 else math.nan)),
+    "sqrt": (sp.sqrt, _safe(math.sqrt)), "atan": (sp.atan, _safe(math.atan)),
+    "sinh": (sp.sinh, _safe(math.sinh, overflow=_signed_inf)), "cosh": (sp.cosh, _safe(math.cosh)),
+    "tanh": (sp.tanh, _safe(math.tanh)), "abs": (_Abs, abs),
 }
-_USER_FUNCTIONS = ("sin", "cos", "tan", "exp", "log", "sqrt", "atan", "sinh", "cosh", "tanh", "abs")
+_USER_FUNCTIONS = tuple(_FUNCTIONS)
 
 
-# ---------------------------------------------------------------- simplifying constructors
-def _is_zero(n: _Node) -> bool:
-    return isinstance(n, _Num) and n.value == 0.0
+# ---------------------------------------------------------------- numbers: folded as floats
+def _number(value: float) -> sp.Expr:
+    """A folded constant as a SymPy number (an Integer when it is a float integer below 2⁵³)."""
+    if not math.isfinite(value):
+        raise _Rejected(f"a constant part evaluates to {value!r} (a division by zero, an overflow or a "
+                        "function outside its domain)")
+    if value.is_integer() and abs(value) < 2.0 ** 53:
+        return sp.Integer(int(value))
+    return sp.Float(value)
 
 
-def _is_one(n: _Node) -> bool:
-    return isinstance(n, _Num) and n.value == 1.0
+def _as_float(e: sp.Expr) -> float | None:
+    return float(e) if isinstance(e, sp.Number) else None
 
 
-def _num(a: _Node, b: _Node) -> bool:
-    return isinstance(a, _Num) and isinstance(b, _Num)
+def _fold2(a: sp.Expr, b: sp.Expr, op: Callable[[float, float], float], sym: Callable[[Any, Any], Any]) -> sp.Expr:
+    fa, fb = _as_float(a), _as_float(b)
+    if fa is not None and fb is not None:
+        return _number(op(fa, fb))
+    return sym(a, b)
 
 
-def _add(a: _Node, b: _Node) -> _Node:
-    if _num(a, b):
-        return _Num(a.value + b.value)
-    if _is_zero(a):
-        return b
-    if _is_zero(b):
-        return a
-    if isinstance(b, _Neg):
-        return _sub(a, b.arg)
-    if isinstance(b, _Num) and isinstance(a, (_Add, _Sub)) and isinstance(a.b, _Num):   # (u ± c1) + c2
-        return _add(a.a, _Num(b.value + (a.b.value if isinstance(a, _Add) else -a.b.value)))
-    return _Add(a, b)
+def _symbolic_div(a: sp.Expr, b: sp.Expr) -> sp.Expr:
+    if b == 0:
+        raise _Rejected("a division by zero")
+    return a / b
 
 
-def _sub(a: _Node, b: _Node) -> _Node:
-    if _num(a, b):
-        return _Num(a.value - b.value)
-    if _is_zero(b):
-        return a
-    if _is_zero(a):
-        return _neg(b)
-    if a == b:
-        return _ZERO
-    if isinstance(b, _Neg):
-        return _add(a, b.arg)
-    if isinstance(b, _Num) and isinstance(a, (_Add, _Sub)) and isinstance(a.b, _Num):   # (u ± c1) − c2
-        return _sub(a.a, _Num(b.value - (a.b.value if isinstance(a, _Add) else -a.b.value)))
-    return _Sub(a, b)
-
-
-def _neg(a: _Node) -> _Node:
-    if isinstance(a, _Num):
-        return _Num(-a.value)
-    if isinstance(a, _Neg):
-        return a.arg
-    return _Neg(a)
-
-
-def _mul(a: _Node, b: _Node) -> _Node:
-    if _num(a, b):
-        return _Num(a.value * b.value)
-    if _is_zero(a) or _is_zero(b):
-        return _ZERO
-    if _is_one(a):
-        return b
-    if _is_one(b):
-        return a
-    if isinstance(a, _Num) and a.value == -1.0:
-        return _neg(b)
-    if isinstance(b, _Num) and b.value == -1.0:
-        return _neg(a)
-    if isinstance(a, _Neg):
-        return _neg(_mul(a.arg, b))
-    if isinstance(b, _Neg):
-        return _neg(_mul(a, b.arg))
-    if isinstance(b, _Num) and not isinstance(a, _Num):   # numbers first: 2*p_x
-        return _mul(b, a)
-    if isinstance(a, _Num) and isinstance(b, _Mul) and isinstance(b.a, _Num):     # c1 (c2 u) = (c1 c2) u
-        return _mul(_Num(a.value * b.a.value), b.b)
-    if isinstance(a, _Num) and isinstance(b, _Div) and isinstance(b.b, _Num) and b.b.value != 0.0:
-        return _mul(_Num(a.value / b.b.value), b.a)                                 # c1 (u / c2)
-    return _Mul(a, b)
-
-
-def _div(a: _Node, b: _Node) -> _Node:
-    if _num(a, b):
-        return _Num(_safe_div(a.value, b.value))
-    if _is_zero(a):
-        return _ZERO
-    if _is_one(b):
-        return a
-    if isinstance(a, _Neg):
-        return _neg(_div(a.arg, b))
-    if isinstance(a, _Mul) and isinstance(a.a, _Num) and isinstance(b, _Num) and b.value != 0.0:
-        return _mul(_Num(a.a.value / b.value), a.b)                                 # (c1 u) / c2
-    return _Div(a, b)
-
-
-def _pow(a: _Node, b: _Node) -> _Node:
-    if _num(a, b):
-        return _Num(_safe_pow(a.value, b.value))
-    if _is_zero(b):
-        return _ONE
-    if _is_one(b):
-        return a
-    if _is_one(a):
-        return _ONE
-    return _Pow(a, b)
-
-
-def _call(name: str, u: _Node) -> _Node:
-    if isinstance(u, _Num):
-        return _Num(float(_FUNCTIONS[name][0](u.value)))
-    return _Call(name, u)
+_BINARY_OPS = {
+    ast.Add: lambda a, b: _fold2(a, b, lambda x, y: x + y, lambda x, y: x + y),
+    ast.Sub: lambda a, b: _fold2(a, b, lambda x, y: x - y, lambda x, y: x - y),
+    ast.Mult: lambda a, b: _fold2(a, b, lambda x, y: x * y, lambda x, y: x * y),
+    ast.Div: lambda a, b: _fold2(a, b, _safe_div, _symbolic_div),
+    ast.Pow: lambda a, b: _fold2(a, b, _safe_pow, lambda x, y: x ** y),
+}
 
 
 # ---------------------------------------------------------------- the safe parser
 _ALLOWED = ("only numbers, p_x, p_y, pi, e, + - * / ** and the functions "
             + ", ".join(_USER_FUNCTIONS) + " are allowed")
-_BINARY = {ast.Add: _add, ast.Sub: _sub, ast.Mult: _mul, ast.Div: _div, ast.Pow: _pow}
 _OPERATOR_TEXT = {ast.FloorDiv: "//", ast.Mod: "%", ast.MatMult: "@", ast.LShift: "<<", ast.RShift: ">>",
                   ast.BitOr: "|", ast.BitAnd: "&", ast.BitXor: "^", ast.Not: "not", ast.Invert: "~"}
 _NODE_TEXT = {ast.Subscript: "subscript", ast.Compare: "comparison", ast.Lambda: "lambda",
@@ -895,20 +772,19 @@ def _show(text: str) -> str:
 
 
 class _Parser:
-    """Converts a whitelisted :mod:`ast` tree into an expression tree (nothing is executed)."""
+    """Converts a whitelisted :mod:`ast` tree into a SymPy expression (nothing is executed).
 
-    def __init__(self, text: str, key: str) -> None:
-        self.text, self.key = text, key
+    Only the node types below are read; every other node raises :class:`_Rejected`. The
+    SymPy expression is built from this module's symbols, numbers and the SymPy functions of
+    ``_FUNCTIONS``: no name or text of the expression reaches SymPy or the generated code.
+    """
 
-    def fail(self, reason: str) -> ValueError:
-        return ValueError(f"{self.key} = {_show(self.text)}: {reason}")
+    def forbidden(self, found: str) -> _Rejected:
+        return _Rejected(f"{_ALLOWED} (found {found})")
 
-    def forbidden(self, found: str) -> ValueError:
-        return self.fail(f"{_ALLOWED} (found {found})")
-
-    def convert(self, node: ast.AST, depth: int = 0) -> _Node:
+    def convert(self, node: ast.AST, depth: int = 0) -> sp.Expr:
         if depth > _MAX_SYNTAX_DEPTH:
-            raise self.fail(f"nested too deeply (more than {_MAX_SYNTAX_DEPTH} levels)")
+            raise _Rejected(f"nested too deeply (more than {_MAX_SYNTAX_DEPTH} levels)")
         if isinstance(node, ast.Constant):
             v = node.value
             if isinstance(v, bool) or v is None or v is Ellipsis:
@@ -921,25 +797,27 @@ class _Parser:
                 try:
                     value = float(v)
                 except OverflowError:
-                    raise self.fail("a number is too large") from None
-                return _Num(value)
+                    raise _Rejected("a number is too large") from None
+                return _number(value)
             raise self.forbidden(f"constant {type(v).__name__}")   # pragma: no cover - no other literals
         if isinstance(node, ast.Name):
             if node.id in _VARIABLES:
-                return _Var(node.id)
+                return _VARIABLES[node.id]
             if node.id == "pi":
-                return _Num(math.pi)
+                return _number(math.pi)
             if node.id == "e":
-                return _Num(math.e)
+                return _number(math.e)
             raise self.forbidden(f"name {node.id!r}")
         if isinstance(node, ast.UnaryOp):
             if isinstance(node.op, ast.UAdd):
                 return self.convert(node.operand, depth + 1)
             if isinstance(node.op, ast.USub):
-                return _neg(self.convert(node.operand, depth + 1))
+                a = self.convert(node.operand, depth + 1)
+                fa = _as_float(a)
+                return _number(-fa) if fa is not None else -a
             raise self.forbidden(f"operator {_OPERATOR_TEXT.get(type(node.op), type(node.op).__name__)!r}")
         if isinstance(node, ast.BinOp):
-            make = _BINARY.get(type(node.op))
+            make = _BINARY_OPS.get(type(node.op))
             if make is None:
                 raise self.forbidden(f"operator {_OPERATOR_TEXT.get(type(node.op), type(node.op).__name__)!r}")
             return make(self.convert(node.left, depth + 1), self.convert(node.right, depth + 1))
@@ -949,7 +827,7 @@ class _Parser:
             raise self.forbidden(f"attribute access '.{node.attr}'")
         raise self.forbidden(_NODE_TEXT.get(type(node), type(node).__name__))
 
-    def call(self, node: ast.Call, depth: int) -> _Node:
+    def call(self, node: ast.Call, depth: int) -> sp.Expr:
         if not isinstance(node.func, ast.Name):
             try:
                 what = ast.unparse(node.func)
@@ -957,41 +835,35 @@ class _Parser:
                 what = type(node.func).__name__
             raise self.forbidden(f"call of {what[:40]!r}")
         name = node.func.id
-        if name not in _USER_FUNCTIONS:
+        if name not in _FUNCTIONS:
             raise self.forbidden(f"call of {name!r}")
         for kw in node.keywords:
             if kw.arg is None:
-                raise self.fail(f"{name}() takes one positional argument (found '**' unpacking)")
-            raise self.fail(f"{name}() takes one positional argument (found keyword argument {kw.arg!r})")
+                raise _Rejected(f"{name}() takes one positional argument (found '**' unpacking)")
+            raise _Rejected(f"{name}() takes one positional argument (found keyword argument {kw.arg!r})")
         for arg in node.args:
             if isinstance(arg, ast.Starred):
-                raise self.fail(f"{name}() takes one positional argument (found '*' unpacking)")
+                raise _Rejected(f"{name}() takes one positional argument (found '*' unpacking)")
         if len(node.args) != 1:
-            raise self.fail(f"{name}() takes exactly one argument (found {len(node.args)})")
-        return _call(name, self.convert(node.args[0], depth + 1))
+            raise _Rejected(f"{name}() takes exactly one argument (found {len(node.args)})")
+        u = self.convert(node.args[0], depth + 1)
+        sym_fn, float_fn = _FUNCTIONS[name]
+        fu = _as_float(u)
+        if fu is not None:
+            return _number(float(float_fn(fu)))
+        return sym_fn(u)
 
 
-def _variables(node: _Node, seen: set[str] | None = None) -> set[str]:
-    out: set[str] = set() if seen is None else seen
-    stack = [node]
-    while stack:
-        n = stack.pop()
-        if isinstance(n, _Var):
-            out.add(n.name)
-        stack.extend(n.children())
-    return out
-
-
-def _size_and_depth(roots: list[_Node]) -> tuple[int, int]:
+def _size_and_depth(roots) -> tuple[int, int]:
     """Tree size (shared subtrees counted every time they occur) and depth, in time linear in the DAG."""
-    memo: dict[int, tuple[int, int]] = {}
+    memo: dict[Any, tuple[int, int]] = {}
 
-    def visit(n: _Node) -> tuple[int, int]:
-        got = memo.get(id(n))
+    def visit(n) -> tuple[int, int]:
+        got = memo.get(n)
         if got is None:
-            parts = [visit(c) for c in n.children()]
+            parts = [visit(c) for c in n.args]
             got = (1 + sum(s for s, _ in parts), 1 + max((d for _, d in parts), default=0))
-            memo[id(n)] = got
+            memo[n] = got
         return got
 
     size = depth = 0
@@ -1001,45 +873,386 @@ def _size_and_depth(roots: list[_Node]) -> tuple[int, int]:
     return size, depth
 
 
+def _derivative_size_estimate(root) -> int:
+    """Size of ∂h/∂p (shared subtrees counted each time) if the sum, product and chain rules were
+    applied without simplification: a bound on the work SymPy's ``diff`` will do, in time linear
+    in the DAG of h (so that hostile expressions are rejected before SymPy starts)."""
+    memo: dict[Any, tuple[int, int]] = {}
+
+    def visit(e) -> tuple[int, int]:                 # (size of e, size of its derivative)
+        got = memo.get(e)
+        if got is not None:
+            return got
+        if not e.args:
+            got = (1, 1)
+        else:
+            parts = [visit(a) for a in e.args]
+            s = 1 + sum(p[0] for p in parts)
+            if isinstance(e, sp.Add):
+                d = 1 + sum(p[1] for p in parts)
+            elif isinstance(e, sp.Mul):                   # Σ_i a_1 ... a_i' ... a_n
+                d = 1 + sum(p[1] + s - p[0] for p in parts)
+            elif isinstance(e, sp.Pow):                   # a^b (b' log a + b a'/a)
+                (sa, da), (sb, db) = parts
+                d = s + da + db + 2 * sa + sb + 6
+            else:                                         # f'(u) u', f'(u) about as large as f(u)
+                d = parts[0][1] + s + 4
+            got = (s, d)
+        memo[e] = got
+        return got
+
+    return visit(root)[1]
+
+
+# ---------------------------------------------------------------- the straight-line program
+# Operations (tuples): ("const", v) ("var", i) ("tmp", i) ("add", [ops]) ("mul", [num], [den])
+# ("neg", op) ("pow", base, exponent) ("sqrt", op) ("rsqrt", op) ("inv", op) ("call", name, op).
+# "var" 0 is p_x, 1 is p_y.
+_CALLS = {sp.sin: "sin", sp.cos: "cos", sp.tan: "tan", sp.exp: "exp", sp.log: "log", sp.atan: "atan",
+          sp.sinh: "sinh", sp.cosh: "cosh", sp.tanh: "tanh", _Abs: "abs", sp.Abs: "abs", _Sign: "sign",
+          sp.sign: "sign"}
+_CODE_CALLS = {"sin": "math.sin", "cos": "math.cos", "tan": "math.tan", "exp": "math.exp", "log": "math.log",
+               "atan": "math.atan", "sinh": "math.sinh", "cosh": "math.cosh", "tanh": "math.tanh", "abs": "abs",
+               "sign": "np.sign"}
+_NUMPY_CALLS = {"sin": np.sin, "cos": np.cos, "tan": np.tan, "exp": np.exp, "log": np.log, "atan": np.arctan,
+                "sinh": np.sinh, "cosh": np.cosh, "tanh": np.tanh, "abs": np.abs, "sign": np.sign}
+
+
+def _const(e) -> tuple:
+    try:
+        v = float(e)
+    except (OverflowError, TypeError, ValueError):
+        v = math.nan
+    if not math.isfinite(v):
+        raise _Rejected(f"h or its derivatives are not finite real functions (found the constant {sp.sstr(e)[:30]})")
+    return ("const", v)
+
+
 @dataclass(frozen=True)
-class _Compiled:
-    h: _Node
-    hx: _Node
-    hy: _Node
-    hxx: _Node
-    hxy: _Node
-    hyy: _Node
+class _Program:
+    """``temps[i]`` is evaluated (in order) into temporary i; ``outputs`` are the results."""
+
+    temps: tuple
+    outputs: tuple
 
 
-def _compile_expression(text: Any, key: str) -> _Compiled:
-    """Parse ``text`` safely and differentiate it twice; ValueError (one line, naming ``key``) if not allowed."""
+def _linearise(roots) -> _Program:
+    count: dict[Any, int] = {}
+    order: list = []
+
+    def visit(e) -> None:
+        if not e.args:
+            return
+        c = count.get(e)
+        if c is not None:
+            count[e] = c + 1
+            return
+        count[e] = 1
+        for a in e.args:
+            visit(a)
+        order.append(e)
+
+    for r in roots:
+        visit(r)
+    temps: dict[Any, int] = {}
+    inline_depth: dict[Any, int] = {}
+    for e in order:                                   # post-order: children first
+        d = 1 + max((inline_depth.get(a, 0) for a in e.args if a not in temps), default=0)
+        if count[e] > 1 or d > _MAX_INLINE_DEPTH:
+            temps[e] = len(temps)
+            d = 0
+        inline_depth[e] = d
+
+    def lower(e, top: bool = False) -> tuple:
+        if not top and e in temps:
+            return ("tmp", temps[e])
+        if e == _X:
+            return ("var", 0)
+        if e == _Y:
+            return ("var", 1)
+        if isinstance(e, sp.Number) or e is sp.pi or e is sp.E:
+            return _const(e)
+        if isinstance(e, sp.Add):
+            return ("add", [lower(a) for a in e.args])
+        if isinstance(e, sp.Mul):
+            num, den, negate = [], [], False
+            for a in e.args:
+                if isinstance(a, sp.Number):
+                    if a == -1:
+                        negate = not negate
+                        continue
+                    if a == 1:
+                        continue
+                if isinstance(a, sp.Pow) and a.exp == -1 and a not in temps:
+                    den.append(lower(a.base))
+                else:
+                    num.append(lower(a))
+            op = ("mul", num or [("const", 1.0)], den)
+            return ("neg", op) if negate else op
+        if isinstance(e, sp.Pow):
+            b, x = e.args
+            if x == sp.S.Half:
+                return ("sqrt", lower(b))
+            if x == -sp.S.Half:
+                return ("rsqrt", lower(b))
+            if x == -1:
+                return ("inv", lower(b))
+            return ("pow", lower(b), lower(x))
+        name = _CALLS.get(e.func)
+        if name is not None and len(e.args) == 1:
+            return ("call", name, lower(e.args[0]))
+        if isinstance(e, sp.Symbol):                                  # pragma: no cover - only p_x, p_y exist
+            raise _Rejected("cannot be compiled (found an unknown symbol)")
+        raise _Rejected(f"h or its derivatives are not finite real functions (found {type(e).__name__})")
+
+    return _Program(tuple(lower(e, top=True) for e in temps), tuple(lower(r) for r in roots))
+
+
+# ---------------------------------------------------------------- printing the program as numba source
+_CODE_VARS = ("p_x", "p_y")
+
+
+def _code(op: tuple) -> str:
+    kind = op[0]
+    if kind == "const":
+        text = repr(op[1])
+        return f"({text})" if op[1] < 0 or text.startswith("-") else text
+    if kind == "var":
+        return _CODE_VARS[op[1]]
+    if kind == "tmp":
+        return f"_c{op[1]}"
+    if kind == "add":
+        return "(" + " + ".join(_code(a) for a in op[1]) + ")"
+    if kind == "mul":
+        num = " * ".join(_code(a) for a in op[1])
+        if not op[2]:
+            return f"({num})"
+        return f"(({num}) / ({' * '.join(_code(a) for a in op[2])}))"
+    if kind == "neg":
+        return f"(-{_code(op[1])})"
+    if kind == "pow":
+        return f"({_code(op[1])} ** {_code(op[2])})"
+    if kind == "sqrt":
+        return f"math.sqrt({_code(op[1])})"
+    if kind == "rsqrt":
+        return f"(1.0 / math.sqrt({_code(op[1])}))"
+    if kind == "inv":
+        return f"(1.0 / {_code(op[1])})"
+    if kind == "call":
+        return f"{_CODE_CALLS[op[1]]}({_code(op[2])})"
+    raise AssertionError(op)                                          # pragma: no cover
+
+
+def _code_body(prog: _Program) -> list[str]:
+    return [f"    _c{i} = {_code(t)}" for i, t in enumerate(prog.temps)]
+
+
+_SOURCE_HEADER = '''"""Generated by uwsnake.guidance.implicit: h(p), its gradient and Hessian (see ExpressionPath)."""
+
+import math
+
+import numpy as np
+
+from uwsnake.sim.kernel import njit
+'''
+
+
+def _kernel_source(h_prog: _Program, all_prog: _Program) -> str:
+    lines = [_SOURCE_HEADER, "", "@njit", "def path_h(p_x, p_y, prm):  # pragma: no cover - compiled",
+             '    """h(p); prm is unused (the expression has no parameters)."""']
+    lines += _code_body(h_prog)
+    lines += [f"    return {_code(h_prog.outputs[0])}", "", "", "@njit",
+              "def path_fields(p_x, p_y, prm, out):  # pragma: no cover - compiled",
+              '    """out = [h, h_x, h_y, h_xx, h_xy, h_yy] at p."""']
+    lines += _code_body(all_prog)
+    lines += [f"    out[{i}] = {_code(o)}" for i, o in enumerate(all_prog.outputs)]
+    return "\n".join(lines) + "\n"
+
+
+# ---------------------------------------------------------------- the same program as NumPy closures
+def _closure(op: tuple) -> Callable[[list], Any]:
+    kind = op[0]
+    if kind == "const":
+        v = op[1]
+        return lambda env: v
+    if kind == "var" or kind == "tmp":
+        i = op[1] if kind == "var" else 2 + op[1]
+        return lambda env: env[i]
+    if kind == "add":
+        first, rest = _closure(op[1][0]), [_closure(a) for a in op[1][1:]]
+
+        def add(env):
+            r = first(env)
+            for f in rest:
+                r = r + f(env)
+            return r
+        return add
+    if kind == "mul":
+        nfirst, nrest = _closure(op[1][0]), [_closure(a) for a in op[1][1:]]
+        dens = [_closure(a) for a in op[2]]
+
+        def mul(env):
+            r = nfirst(env)
+            for f in nrest:
+                r = r * f(env)
+            if dens:
+                d = dens[0](env)
+                for f in dens[1:]:
+                    d = d * f(env)
+                r = r / d
+            return r
+        return mul
+    if kind == "neg":
+        a = _closure(op[1])
+        return lambda env: -a(env)
+    if kind == "pow":
+        b, x = _closure(op[1]), _closure(op[2])
+        return lambda env: np.power(b(env), x(env))
+    if kind == "sqrt":
+        a = _closure(op[1])
+        return lambda env: np.sqrt(a(env))
+    if kind == "rsqrt":
+        a = _closure(op[1])
+        return lambda env: 1.0 / np.sqrt(a(env))
+    if kind == "inv":
+        a = _closure(op[1])
+        return lambda env: 1.0 / a(env)
+    if kind == "call":
+        fn, a = _NUMPY_CALLS[op[1]], _closure(op[2])
+        return lambda env: fn(a(env))
+    raise AssertionError(op)                                          # pragma: no cover
+
+
+def _evaluator(prog: _Program) -> Callable[[np.ndarray, np.ndarray], list]:
+    """``f(x, y) -> [outputs]`` on float64 arrays (constants come back as floats; nothing raises)."""
+    temps = [_closure(t) for t in prog.temps]
+    outs = [_closure(o) for o in prog.outputs]
+
+    def evaluate(x: np.ndarray, y: np.ndarray) -> list:
+        env = [x, y]
+        with np.errstate(all="ignore"):
+            for t in temps:
+                env.append(t(env))
+            return [o(env) for o in outs]
+    return evaluate
+
+
+# ---------------------------------------------------------------- text of derivatives
+class _TextPrinter(StrPrinter):
+    """SymPy's text printer with numbers as floats (``0.5*p_y``) and the names of the whitelist."""
+
+    @staticmethod
+    def _num(v: float) -> str:
+        if math.isfinite(v) and v.is_integer() and abs(v) < 1e16:
+            return str(int(v))
+        return repr(v)
+
+    def _print_Float(self, expr):
+        return self._num(float(expr))
+
+    def _print_Rational(self, expr):
+        return self._num(float(expr))
+
+    def _print_Exp1(self, expr):
+        return "e"
+
+    def _print_Pi(self, expr):
+        return "pi"
+
+    def _print_Mul(self, expr):
+        c, rest = expr.as_coeff_Mul()
+        if isinstance(c, sp.Rational) and not isinstance(c, sp.Integer) and rest != 1:
+            sign = "-" if c < 0 else ""
+            return f"{sign}{self._num(float(abs(c)))}*{self.parenthesize(rest, PRECEDENCE['Mul'])}"
+        return super()._print_Mul(expr)
+
+    def _print__Abs(self, expr):
+        return f"abs({self._print(expr.args[0])})"
+
+    def _print__Sign(self, expr):
+        return f"sign({self._print(expr.args[0])})"
+
+
+_TEXT = _TextPrinter()
+
+
+# ---------------------------------------------------------------- parse, differentiate, generate
+@dataclass(frozen=True, eq=False)
+class _Derived:
+    h: sp.Expr
+    hx: sp.Expr
+    hy: sp.Expr
+    hxx: sp.Expr
+    hxy: sp.Expr
+    hyy: sp.Expr
+    source: str
+    eval_h: Callable
+    eval_all: Callable
+
+
+def _no_delta(e: sp.Expr) -> sp.Expr:
+    """SymPy's own Abs/sign (from e.g. sqrt(p_x**2)) differentiate to DiracDelta; use 0 as for abs."""
+    if e.has(sp.DiracDelta):
+        e = e.replace(lambda a: isinstance(a, sp.DiracDelta), lambda a: sp.S.Zero)
+    return e
+
+
+@functools.lru_cache(maxsize=256)
+def _derive(text: str) -> _Derived:
+    """Parse ``text`` safely, differentiate it with SymPy, build its programs; :class:`_Rejected` if not allowed."""
+    if not text.strip():
+        raise _Rejected("must be a non-empty expression in p_x and p_y")
+    try:
+        tree = ast.parse(text.strip(), mode="eval")      # parsing only: builds a syntax tree, runs nothing
+    except SyntaxError as exc:
+        raise _Rejected(f"not a valid expression ({exc.msg})") from None
+    except (ValueError, MemoryError, RecursionError) as exc:
+        raise _Rejected(f"not a valid expression ({type(exc).__name__})") from None
+    try:
+        h = _Parser().convert(tree.body)
+        h = h.replace(sp.Abs, _Abs).replace(sp.sign, _Sign)    # SymPy may write sqrt(u**2) as Abs(u)
+        if not (h.free_symbols & {_X, _Y}):
+            raise _Rejected("must depend on p_x or p_y")
+        if 2 * _derivative_size_estimate(h) > _MAX_FIRST_SIZE:
+            raise _Rejected("too complex: its derivatives grow too large")
+        hx, hy = h.diff(_X), h.diff(_Y)
+        if _size_and_depth([h, hx, hy])[0] > _MAX_FIRST_SIZE:
+            raise _Rejected("too complex: its derivatives grow too large")
+        hxx, hxy, hyy = (_no_delta(e) for e in (hx.diff(_X), hx.diff(_Y), hy.diff(_Y)))
+        hx, hy = _no_delta(hx), _no_delta(hy)
+        exprs = (h, hx, hy, hxx, hxy, hyy)
+        size, depth = _size_and_depth(exprs)
+        if depth > _MAX_TREE_DEPTH or size > _MAX_TREE_SIZE:
+            raise _Rejected("too complex: its derivatives grow too large")
+        h_prog, all_prog = _linearise([h]), _linearise(list(exprs))
+    except RecursionError:
+        raise _Rejected("too complex (nested too deeply)") from None
+    return _Derived(*exprs, source=_kernel_source(h_prog, all_prog), eval_h=_evaluator(h_prog),
+                    eval_all=_evaluator(all_prog))
+
+
+# SymPy imports some of its modules on first use (for instance inside exp() and diff()). Deriving
+# one expression that uses every function here, at import, does those imports now, so that
+# building and evaluating an ExpressionPath later runs no import (and no exec of module code).
+_derive("sin(p_x)*cos(p_y) + tan(p_x*p_y) + exp(-p_x**2) + log(2 + p_y) + sqrt(1 + p_x**2) + atan(p_y)"
+        " + sinh(p_x)*cosh(p_y) + tanh(p_x/p_y) + abs(p_x - p_y) + (2 + p_x)**p_y + sqrt(p_y**2)")
+
+
+def _compile_expression(text: Any, key: str) -> _Derived:
+    """:func:`_derive` with the checks of the text; ValueError (one line, naming ``key``) if not allowed."""
     if not isinstance(text, str):
         raise ValueError(f"{key} = {text!r}: must be a string (an expression in p_x and p_y)")
     if len(text) > MAX_EXPRESSION_LENGTH:
         raise ValueError(f"{key} = {_show(text)}: must be at most {MAX_EXPRESSION_LENGTH} characters "
                          f"(found {len(text)})")
-    parser = _Parser(text, key)
-    if not text.strip():
-        raise parser.fail("must be a non-empty expression in p_x and p_y")
     try:
-        tree = ast.parse(text.strip(), mode="eval")      # parsing only: builds a syntax tree, runs nothing
-    except SyntaxError as exc:
-        raise parser.fail(f"not a valid expression ({exc.msg})") from None
-    except (ValueError, MemoryError, RecursionError) as exc:
-        raise parser.fail(f"not a valid expression ({type(exc).__name__})") from None
-    try:
-        h = parser.convert(tree.body)
-        if not _variables(h):
-            raise parser.fail("must depend on p_x or p_y")
-        hx, hy = h.diff("p_x"), h.diff("p_y")
-        compiled = _Compiled(h, hx, hy, hx.diff("p_x"), hx.diff("p_y"), hy.diff("p_y"))
-        size, depth = _size_and_depth([compiled.h, compiled.hx, compiled.hy, compiled.hxx, compiled.hxy,
-                                       compiled.hyy])
-    except RecursionError:
-        raise parser.fail("too complex (nested too deeply)") from None
-    if depth > _MAX_TREE_DEPTH or size > _MAX_TREE_SIZE:
-        raise parser.fail("too complex: its derivatives grow too large")
-    return compiled
+        return _derive(text)
+    except _Rejected as exc:
+        raise ValueError(f"{key} = {_show(text)}: {exc}") from None
+
+
+def _first(v) -> float:
+    return float(v[0]) if isinstance(v, np.ndarray) else float(v)
 
 
 @dataclass(frozen=True)
@@ -1054,18 +1267,28 @@ class ExpressionPath(AbstractImplicitPath):
     positional argument of ``sin, cos, tan, exp, log, sqrt, atan, sinh, cosh, tanh, abs``.
     Anything else (attribute access, subscripts, other names or calls, comparisons, lambdas,
     comprehensions, strings, keyword arguments, ...) raises a one-line ValueError. Accepted
-    trees are converted into this module's own expression tree; the text is never compiled to
-    code, evaluated or executed. The expression must depend on ``p_x`` or ``p_y``.
+    trees are converted into a SymPy expression built from this module's own symbols, numbers
+    and functions; the text is never compiled to code, evaluated or executed, and no part of it
+    reaches the generated source (:meth:`kernel_source`), which is printed from the SymPy
+    expressions. The expression must depend on ``p_x`` or ``p_y``. Numbers are folded as they
+    are read, with float arithmetic; a constant part that is not finite (``1/0``, ``log(0)``,
+    ``(-8)**(1/3)``, ``exp(1000)``) is rejected, as are expressions whose derivatives SymPy
+    cannot write as real functions of the whitelist (e.g. ``(-2)**p_x``, whose derivative
+    holds ``log(-2)``).
 
-    **Derivatives.** ∇h and the Hessian are symbolic derivatives of the tree (sum, product,
-    quotient and chain rules; ``(a^c)' = c a^(c−1) a'`` for an exponent without the variable and
-    ``(a^b)' = a^b (b' log a + b a'/a)``, from ``a^b = exp(b log a)``, otherwise), simplified
-    (numbers folded, 0 and 1 terms dropped), so they are exact up to rounding. ``abs`` has the
-    derivative ``sign(u)`` (0 at u = 0) and second derivative 0.
+    **Derivatives.** ∇h and the Hessian are SymPy's symbolic derivatives, so they are exact up
+    to rounding. ``abs`` has the derivative ``sign(u)`` (0 at u = 0) and second derivative 0.
+    Expressions whose derivatives grow too large (more than about 6 000 nodes for ∇h) are
+    rejected, so that SymPy's work stays within a few seconds.
 
-    **Evaluation** walks the tree with :mod:`math` (one point) or NumPy (:meth:`fields`). Where
-    h or a derivative is not finite (log of a negative number, division by zero, overflow) the
-    result is nan or ±inf; nothing is raised.
+    **Evaluation.** h, ∇h and the Hessian form one straight-line program (common
+    subexpressions computed once). :meth:`kernel_source` prints it as numba functions
+    ``path_h``/``path_fields`` (:meth:`path_kernel`, used by the compiled guidance);
+    :meth:`h`, :meth:`gradient`, :meth:`hessian` and :meth:`fields` evaluate the same program
+    with NumPy, without generating code (so the Python methods work where code generation is
+    unwanted, and agree with the compiled functions up to the last bits of the library math
+    functions). Where h or a derivative is not finite (log of a negative number, division by
+    zero, overflow) the result is nan or ±inf; nothing is raised.
 
     Parameters
     ----------
@@ -1078,51 +1301,75 @@ class ExpressionPath(AbstractImplicitPath):
     def __post_init__(self) -> None:
         object.__setattr__(self, "_tree", _compile_expression(self.expression, "guidance.path.h"))
 
-    # the derived trees are rebuilt from the text, so pickling and copying carry only the text
+    # the derived expressions are rebuilt from the text, so pickling and copying carry only the text
     def __reduce__(self):
         return (type(self), (self.expression,))
 
+    def _at(self, p) -> list:
+        return self._tree.eval_all(np.array([float(p[0])]), np.array([float(p[1])]))
+
     def h(self, p) -> float:
-        return float(self._tree.h.ev(float(p[0]), float(p[1])))
+        return _first(self._tree.eval_h(np.array([float(p[0])]), np.array([float(p[1])]))[0])
 
     def gradient(self, p) -> np.ndarray:
-        x, y = float(p[0]), float(p[1])
-        t = self._tree
-        return np.array([t.hx.ev(x, y), t.hy.ev(x, y)], dtype=float)
+        v = self._at(p)
+        return np.array([_first(v[1]), _first(v[2])])
 
     def hessian(self, p) -> np.ndarray:
-        x, y = float(p[0]), float(p[1])
-        t = self._tree
-        hxy = t.hxy.ev(x, y)
-        return np.array([[t.hxx.ev(x, y), hxy], [hxy, t.hyy.ev(x, y)]], dtype=float)
+        v = self._at(p)
+        hxy = _first(v[4])
+        return np.array([[_first(v[3]), hxy], [hxy, _first(v[5])]])
 
     def fields(self, points):
         q = np.asarray(points, dtype=float).reshape(-1, 2)
-        x, y = q[:, 0], q[:, 1]
         n = len(q)
-        t = self._tree
+        v = self._tree.eval_all(np.ascontiguousarray(q[:, 0]), np.ascontiguousarray(q[:, 1]))
         hv, grad, hess = np.empty(n), np.empty((n, 2)), np.empty((n, 2, 2))
-        with np.errstate(all="ignore"):     # assignment broadcasts constant derivatives
-            hv[:] = t.h.vec(x, y)
-            grad[:, 0] = t.hx.vec(x, y)
-            grad[:, 1] = t.hy.vec(x, y)
-            hess[:, 0, 0] = t.hxx.vec(x, y)
-            hess[:, 0, 1] = hess[:, 1, 0] = t.hxy.vec(x, y)
-            hess[:, 1, 1] = t.hyy.vec(x, y)
+        hv[:] = v[0]                         # assignment broadcasts constant derivatives
+        grad[:, 0] = v[1]
+        grad[:, 1] = v[2]
+        hess[:, 0, 0] = v[3]
+        hess[:, 0, 1] = hess[:, 1, 0] = v[4]
+        hess[:, 1, 1] = v[5]
         return hv, grad, hess
 
     def _h_many(self, points):
         q = np.asarray(points, dtype=float).reshape(-1, 2)
         out = np.empty(len(q))
-        with np.errstate(all="ignore"):
-            out[:] = self._tree.h.vec(q[:, 0], q[:, 1])
+        out[:] = self._tree.eval_h(np.ascontiguousarray(q[:, 0]), np.ascontiguousarray(q[:, 1]))[0]
         return out
 
-    def derivative_expressions(self) -> dict[str, str]:
-        """The simplified derivative trees as text: ``h_x``, ``h_y``, ``h_xx``, ``h_xy``, ``h_yy``."""
+    def sympy_expressions(self) -> dict[str, sp.Expr]:
+        """h and its derivatives as SymPy expressions in the real symbols ``p_x``, ``p_y``.
+
+        ``abs`` and its derivative appear as this module's functions ``_Abs`` and ``_Sign``.
+        """
         t = self._tree
-        return {"h": str(t.h), "h_x": str(t.hx), "h_y": str(t.hy), "h_xx": str(t.hxx), "h_xy": str(t.hxy),
-                "h_yy": str(t.hyy)}
+        return {"h": t.h, "h_x": t.hx, "h_y": t.hy, "h_xx": t.hxx, "h_xy": t.hxy, "h_yy": t.hyy}
+
+    def derivative_expressions(self) -> dict[str, str]:
+        """h and its derivatives as text: ``h``, ``h_x``, ``h_y``, ``h_xx``, ``h_xy``, ``h_yy``.
+
+        Numbers print as floats (``0.5*p_y``); except for ``sign`` (the derivative of ``abs``),
+        the text reads back as an expression of the whitelist.
+        """
+        return {k: _TEXT.doprint(v) for k, v in self.sympy_expressions().items()}
+
+    def kernel_source(self) -> str:
+        """Python source defining the numba functions ``path_h(p_x, p_y, prm)`` and ``path_fields(p_x, p_y, prm, out)``.
+
+        Printed from the SymPy expressions: it holds only numbers, ``p_x``, ``p_y``, ``prm``,
+        ``out``, temporaries ``_c<i>``, arithmetic and ``math``/``np`` functions of the whitelist.
+        """
+        return self._tree.source
+
+    def path_kernel(self) -> PathKernel:
+        return PathKernel(np.array([KIND_EXPRESSION]), "path_h", "path_fields", self._tree.source)
+
+    def compiled(self):
+        """The module compiled from :meth:`kernel_source` (``path_h``, ``path_fields``), via
+        :func:`uwsnake.sim.kernel.compile_source`."""
+        return compile_source(self._tree.source, prefix="path")
 
     def describe(self) -> dict[str, Any]:
         return {"kind": "implicit", "h": self.expression}

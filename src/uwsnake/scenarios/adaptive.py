@@ -15,6 +15,9 @@ Keys (SI; degrees only under ``*_deg``)::
     lambda_dot0 = 0.0                # initial λ̇ (rad/s; or lambda_dot0_deg_s)
     initial_estimate_joint = [0, 0]  # θ̂(0), m/s
     initial_estimate_velocity = [0, 0]   # θ̂_λ(0), m/s
+
+The end of the module registers the stack ``adaptive_backstepping`` in
+:data:`uwsnake.registry.STACKS` (docs/registry.md).
 """
 
 from __future__ import annotations
@@ -25,6 +28,7 @@ from typing import Any, Sequence
 
 from ..control.adaptive import AdaptiveGains, x_lambda_range
 from ..params import RobotParameters
+from ..registry import StackContext, StackSpecs, register_stack
 from .reader import ScenarioError, TableReader
 
 __all__ = ["AdaptiveSpec", "read_adaptive_control", "ADAPTIVE_GAIN_KEYS"]
@@ -111,3 +115,43 @@ def read_adaptive_control(tab: TableReader, *, robot: RobotParameters, current: 
                         lambda_dot0=lambda_dot0, initial_estimate_joint=est_j, initial_estimate_velocity=est_v,
                         gait_amplitude=float(gait_amplitude), gait_phase_shift=float(gait_phase_shift),
                         gait_profile=tuple(float(v) for v in gait_profile))
+
+
+# ---------------------------------------------------------------------------------------------
+# The registered stack
+
+
+def _read_adaptive_stack(ctx: StackContext) -> StackSpecs:
+    g = ctx.gait
+    return StackSpecs(control=read_adaptive_control(ctx.table("control"), robot=ctx.robot, current=ctx.current,
+                                                    gait_amplitude=g.amplitude, gait_phase_shift=g.phase_shift,
+                                                    gait_profile=g.profile))
+
+
+def _adaptive_blocks(sc, model) -> list:
+    """Absolute-velocity sensors, offset compensators, saturated VHC (5.1), adaptive joint controller
+    (5.2), velocity controller (5.13), (5.17), orientation controller (5.24)."""
+    from ..control.adaptive import adaptive_blocks
+    return adaptive_blocks(model, sc.control)
+
+
+def _adaptive_metrics(sc, result) -> dict[str, Any]:
+    """Persistence of excitation, saturation, Lyapunov functions; a saturation message becomes a warning."""
+    from ..control.adaptive_diagnostics import adaptive_metrics
+    extra = adaptive_metrics(result)
+    message = extra.pop("saturation_message", "")
+    return {**({"warnings": [message]} if message else {}), **extra}
+
+
+def _adaptive_figures(sc, result, metrics) -> list:
+    from .. import plotting
+    return [("adaptive.png", plotting.adaptive_figure(result))]
+
+
+register_stack(kind="adaptive_backstepping", table="control", read=_read_adaptive_stack, blocks=_adaptive_blocks,
+               metrics=_adaptive_metrics, figures=_adaptive_figures, tables=("control",), replaces_guidance=True,
+               gait_frequency=False, offset_owner="the orientation controller (5.24)",
+               models=("control_oriented",),
+               model_note="the Chapter 5 controllers are designed on the control-oriented model",
+               note="the adaptive stack has its own joint, velocity and orientation controllers",
+               description="Chapter 5: adaptive backstepping from absolute velocities")

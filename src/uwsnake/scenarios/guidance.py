@@ -1,22 +1,38 @@
-"""The ``[guidance]`` and ``[control]`` tables of a scenario (Chapter 3: integral LOS).
+"""The ``[guidance]``, ``[control]`` and ``[observer]`` tables of a scenario, and the built-in stacks.
 
 Model-dependent defaults follow the thesis: on the control-oriented model the stack of
 Section 3.5 (shifted point ε of (3.3), v_t,rel measured, third-order filters (3.13) for θ_ref and
 φ0); on the complex model the stack of Section 3.6.2 (ε = 0, θ̄, v_t,rel approximated by the
 relative speed, φ0 saturated at ±20° and low-pass filtered at 1.25 Hz).
+
+The end of the module registers the built-in stacks in :data:`uwsnake.registry.STACKS`
+(docs/registry.md): ``none`` (a plain gait), ``integral_los`` (Chapter 3), ``path_following`` and
+``vhc`` (Chapter 4), ``set_based`` (Chapter 6). :func:`register_orientation_guidance` registers a
+straight-path guidance law with the Chapter 3 control stack in one call; integral LOS and the
+proportional LOS of :mod:`uwsnake.guidance.los` use it.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Callable, Mapping
 
+import numpy as np
+
+from ..guidance.paths import StraightLine
 from ..params import RobotParameters
+from ..registry import (MODELS, STACKS, AbstractParameters, StackContext, StackEntry, StackSpecs, param,
+                        read_parameters, register_stack)
 from ..sensors import SPEED_MEASUREMENTS
 from .reader import ScenarioError, TableReader
 
-__all__ = ["ILOSSpec", "OrientationControlSpec", "read_guidance", "read_orientation_control", "epsilon_3_3"]
+__all__ = ["ILOSSpec", "OrientationControlSpec", "read_guidance", "read_orientation_control", "epsilon_3_3",
+           "read_straight_line", "describe_straight_line", "register_orientation_guidance",
+           "orientation_guidance_stack", "orientation_guidance_blocks", "cross_track_metrics",
+           "cross_track_figures", "hopeless_current_warnings", "VectorFieldSpec", "ObserverSpec", "VHCControlSpec",
+           "read_path_following", "read_observer", "read_vhc_control", "SetBasedSpec", "HeadingPDSpec",
+           "read_set_based", "read_heading_pd", "HardwareSpec", "read_hardware"]
 
 
 def epsilon_3_3(robot: RobotParameters) -> float:
@@ -25,23 +41,61 @@ def epsilon_3_3(robot: RobotParameters) -> float:
     return -2.0 * (n - 1) * robot.c_p / (n * robot.link_mass * robot.lambda_2)
 
 
-@dataclass(frozen=True)
-class ILOSSpec:
-    """``[guidance] kind = "integral_los"``."""
+def read_straight_line(tab: TableReader, key: str = "path", default: StraightLine = StraightLine()) -> StraightLine:
+    """``path = { kind = "line", point = [x, y], direction_deg = γ }`` (m, rad; degrees converted here).
 
-    point: tuple[float, float]
-    direction: float
-    lookahead: float
-    integral_gain: float
-    v_min: float | None
-    v_max: float | None
-    v_c_max: float | None
+    The reader of a :func:`~uwsnake.registry.param` field holding a :class:`StraightLine`; a missing
+    table gives ``default`` (the x axis).
+    """
+    if not tab.has(key):
+        tab.known.append(key)
+        return default
+    path = tab.table(key)
+    path.choice("kind", ("line",), "line")
+    point = tuple(path.vector("point", 2, [0.0, 0.0]))
+    direction = path.angle("direction", 0.0)
+    path.finish()
+    return StraightLine(point, direction)
 
-    def config(self) -> dict[str, Any]:
-        return {"kind": "integral_los", "path": {"kind": "line", "point": list(self.point),
-                                                 "direction": self.direction},
-                "lookahead": self.lookahead, "integral_gain": self.integral_gain,
-                "v_min": self.v_min, "v_max": self.v_max, "v_c_max": self.v_c_max}
+
+def describe_straight_line(path: StraightLine) -> dict[str, Any]:
+    """The resolved ``path`` table of a straight line (SI) for ``summary.json``."""
+    return {"kind": "line", "point": list(path.point), "direction": path.angle}
+
+
+@dataclass(frozen=True, kw_only=True)
+class ILOSSpec(AbstractParameters):
+    """``[guidance] kind = "integral_los"``: the parameters of (3.10), and Theorem 3.1's speed bounds.
+
+    ``v_min``, ``v_max``, ``v_c_max`` are only used by ``uwsnake check-ilos`` (3.14); when not
+    given it estimates them from the gait and the current.
+    """
+
+    kind = "integral_los"
+
+    path: StraightLine = param(StraightLine(), read=read_straight_line, dump=describe_straight_line,
+                               doc="the straight path: point (m) and direction γ (rad)")
+    lookahead: float = param(unit="m", gt=0, doc="lookahead distance Δ of (3.10a)")
+    integral_gain: float = param(unit="m/s", gt=0, doc="integral gain σ of (3.10)")
+    v_min: float | None = param(None, unit="m/s", gt=0, doc="V_min of Theorem 3.1 (check-ilos only)")
+    v_max: float | None = param(None, unit="m/s", gt=0, doc="V_max of Theorem 3.1 (check-ilos only)")
+    v_c_max: float | None = param(None, unit="m/s", ge=0, doc="V_c,max of Theorem 3.1 (check-ilos only)")
+
+    @classmethod
+    def check(cls, values: Mapping[str, Any], key: Callable[[str], str]) -> None:
+        lo, hi = values.get("v_min"), values.get("v_max")
+        if lo is not None and hi is not None and hi < lo:
+            raise ValueError(f"{key('v_max')} = {hi:g}: must be >= {key('v_min')} = {lo:g}")
+
+    @property
+    def point(self) -> tuple[float, float]:
+        """A point of the path, m."""
+        return self.path.point
+
+    @property
+    def direction(self) -> float:
+        """The path angle γ, rad."""
+        return self.path.angle
 
 
 @dataclass(frozen=True)
@@ -70,31 +124,17 @@ class OrientationControlSpec:
 
 
 def _read_straight_path(tab: TableReader) -> tuple[tuple[float, float], float]:
-    """``path = { kind = "line", point = [x, y], direction_deg = γ }`` of a straight-path guidance."""
-    path = tab.table("path")
-    path.choice("kind", ("line",), "line")
-    point = tuple(path.vector("point", 2, [0.0, 0.0]))
-    direction = path.angle("direction", 0.0)
-    path.finish()
-    return point, direction
+    """``(point, direction)`` of the ``path`` table of a straight-path guidance (see :func:`read_straight_line`)."""
+    line = read_straight_line(tab)
+    return line.point, line.angle
 
 
 def read_guidance(tab: TableReader) -> ILOSSpec | None:
+    """``[guidance] kind = "integral_los"`` (None for an empty table): :func:`~uwsnake.registry.read_parameters`."""
     if not tab.data:
         tab.finish()
         return None
-    tab.choice("kind", ("integral_los",))
-    point, direction = _read_straight_path(tab)
-    lookahead = tab.number("lookahead", gt=0)
-    integral_gain = tab.number("integral_gain", gt=0)
-    v_min = tab.number("v_min", None, gt=0)
-    v_max = tab.number("v_max", None, gt=0)
-    v_c_max = tab.number("v_c_max", None, ge=0)
-    if v_min is not None and v_max is not None and v_max < v_min:
-        raise ScenarioError(f"guidance.v_max = {v_max:g}: must be >= guidance.v_min = {v_min:g}")
-    tab.finish()
-    return ILOSSpec(point=point, direction=direction, lookahead=lookahead, integral_gain=integral_gain,
-                    v_min=v_min, v_max=v_max, v_c_max=v_c_max)
+    return read_parameters(ILOSSpec, tab)
 
 
 def read_orientation_control(tab: TableReader, model: str, robot: RobotParameters) -> OrientationControlSpec:
@@ -393,3 +433,322 @@ def read_hardware(tab: TableReader) -> HardwareSpec:
         substeps=tab.number("substeps", 4, integer=True, ge=1))
     tab.finish()
     return spec
+
+
+# ---------------------------------------------------------------------------------------------
+# The built-in stacks (docs/registry.md). Each registers its reader, its block factory
+# (every block but the plant), its metrics and its figures in uwsnake.registry.STACKS.
+
+
+def _joint_controller(sc, model):
+    """The torque-level joint controller of a stack without virtual holonomic constraints: (2.46)/(3.8)."""
+    from ..control.joint import joint_controller_for
+    return joint_controller_for(model, sc.gains)
+
+
+def hopeless_current_warnings(model: str, robot: RobotParameters, gait: Any, current) -> list[str]:
+    """Assumption 9: warn when the averaged relative forward speed (2.63) cannot beat the current."""
+    from ..analysis.averaging import relative_forward_speed
+    from ..gaits import joint_amplitude_control_oriented
+    if not MODELS[model].revolute:
+        amp = gait.amplitude
+    else:
+        th = gait.max_link_angle if gait.max_link_angle is not None else gait.amplitude / (
+            2.0 * math.sin(gait.phase_shift / 2.0))
+        amp = joint_amplitude_control_oriented(th, gait.phase_shift, robot.link_length)
+    v = float(relative_forward_speed(robot, amplitude=amp, frequency=gait.frequency, profile=gait.profile,
+                                     phase_shift=gait.phase_shift))
+    vc = math.hypot(*current)
+    if vc >= v:
+        return [f"current.velocity: |v_c| = {vc:.4g} m/s is not below the gait's averaged relative forward speed "
+                f"{v:.4g} m/s (2.63); Assumption 9 fails and the robot cannot be expected to hold the path"]
+    return []
+
+
+# ----------------------------------------------------------------- a plain gait (no guidance)
+
+def _read_plain(ctx: StackContext) -> StackSpecs:
+    return StackSpecs()
+
+
+def _plain_blocks(sc, model) -> list:
+    """Gait (1.3) with its offset schedule, joint control (2.46)/(3.8)."""
+    from ..gaits import SinusoidalGait
+    g = sc.gait
+    return [SinusoidalGait(g.amplitude, np.asarray(g.profile), g.frequency, g.phase_shift, g.offset),
+            _joint_controller(sc, model)]
+
+
+def _plain_note() -> str:
+    guid = ", ".join(repr(k) for k in sorted(STACKS.kinds(table="guidance")))
+    ctrl = ", ".join(repr(k) for k in sorted(STACKS.kinds(table="control")))
+    return f"give [guidance] kind = one of {guid}, or [control] kind = one of {ctrl}"
+
+
+def _observer_note() -> str:
+    users = [e.label for e in STACKS.values() if "observer" in e.tables]
+    return f"the current observer belongs to {', '.join(sorted(users))}"
+
+
+register_stack(kind="none", table="", read=_read_plain, blocks=_plain_blocks, tables=("joint_control",),
+               note=_plain_note, description="a sinusoidal gait (1.3) with its offset schedule, no guidance")
+
+
+# ----------------------------------------------------------------- Chapter 3: straight-path guidance
+
+def orientation_guidance_stack(ctx: StackContext, guidance: Any) -> StackSpecs:
+    """The ``[control]`` table of a straight-path guidance law (the orientation controller (3.11)
+    with its filters) next to the law's own spec, and the Assumption 9 warning."""
+    control = read_orientation_control(ctx.table("control"), ctx.model, ctx.robot)
+    for w in hopeless_current_warnings(ctx.model, ctx.robot, ctx.gait, ctx.current):
+        ctx.warn(w)
+    return StackSpecs(guidance=guidance, control=control)
+
+
+def orientation_guidance_blocks(sc, model, guidance_block) -> list:
+    """Sensors -> ``guidance_block`` -> θ_ref filter (3.13) -> orientation controller (3.11) -> φ0
+    shaping -> gait (3.7) -> joint control (3.8).
+
+    ``guidance_block`` reads ``guidance_position`` (the controlled point (3.2)) and writes
+    ``theta_ref_cmd`` (rad) and ``cross_track_error`` (m).
+    """
+    from ..control.filters import SaturatedLowPass, ThirdOrderReferenceFilter
+    from ..control.orientation import ModelBasedOrientationController
+    from ..gaits import OffsetInputGait
+    from ..sensors import IdealSensors
+    cs, g = sc.control, sc.gait
+    blocks = [
+        IdealSensors(model, epsilon=cs.epsilon, speed=cs.speed_measurement),
+        guidance_block,
+        ThirdOrderReferenceFilter("theta_ref_filter", input="theta_ref_cmd",
+                                  outputs=("theta_ref", "dtheta_ref", "ddtheta_ref"), omega=cs.reference_omega,
+                                  zeta=cs.reference_zeta, x0=sc.heading),
+        ModelBasedOrientationController(k_theta=cs.k_theta, lambda_1=cs.lambda_1, lambda_2=cs.lambda_2,
+                                        amplitude=g.amplitude, profile=g.profile, frequency=g.frequency,
+                                        phase_shift=g.phase_shift, start_time=cs.start_time,
+                                        min_speed=cs.min_speed, speed_scale=cs.speed_scale),
+    ]
+    outs = ("phi0", "dphi0", "ddphi0")
+    if cs.offset_filter == "reference":
+        shaper = ThirdOrderReferenceFilter("offset_filter", input="phi0_cmd", outputs=outs, omega=cs.offset_omega,
+                                           zeta=cs.offset_zeta)
+        if math.isfinite(cs.offset_limit):
+            raise ScenarioError("control.offset_filter.limit: saturation is only available with kind = \"low_pass\"")
+    else:
+        shaper = SaturatedLowPass("offset_filter", input="phi0_cmd", outputs=outs, limit=cs.offset_limit,
+                                  cutoff_hz=cs.offset_cutoff_hz)
+    gait = OffsetInputGait(g.amplitude, np.asarray(g.profile), g.frequency, g.phase_shift)
+    return blocks + [shaper, gait, _joint_controller(sc, model)]
+
+
+def cross_track_metrics(sc, result) -> dict[str, Any]:
+    """Cross-track statistics and crab angles (3.15) of a straight-path guidance run."""
+    from ..metrics import path_following_metrics
+    # the forward speed through the water, as the model defines it (the crab angle (3.15) needs it)
+    return path_following_metrics(result, path_angle=sc.guidance.path.angle, current=sc.current,
+                                  speed_signal=MODELS[sc.model].forward_speed_signal)
+
+
+def cross_track_figures(sc, result, metrics) -> list:
+    """``path_following.png``: path, cross-track error, orientation against θ_eq (3.15)."""
+    from .. import plotting
+    return [("path_following.png", plotting.path_following_figure(result, metrics))]
+
+
+def register_orientation_guidance(kind: str, *, parameters: type, block: Callable[[Any], Any],
+                                  description: str = "", replace: bool = False) -> StackEntry:
+    """Register a straight-path guidance law that drives the Chapter 3 control stack.
+
+    Parameters
+    ----------
+    kind : str
+        ``[guidance] kind`` of the law (``parameters.kind`` must equal it).
+    parameters : type
+        Its :class:`~uwsnake.registry.AbstractParameters` dataclass, read from ``[guidance]`` by
+        :func:`~uwsnake.registry.read_parameters`; it has a ``path`` field holding a
+        :class:`StraightLine` (read with :func:`read_straight_line`).
+    block : callable
+        ``block(spec) -> block`` with input ``guidance_position`` and outputs ``theta_ref_cmd``,
+        ``cross_track_error`` (named ``"guidance"``).
+    description : str
+        One line for listings.
+
+    The stack is :func:`orientation_guidance_blocks` (reference filter (3.13), model-based
+    orientation controller (3.11), offset filter, gait (3.7), joint control), the metrics
+    :func:`cross_track_metrics`, the figure :func:`cross_track_figures`.
+    """
+    if getattr(parameters, "kind", None) != kind:
+        raise ValueError(f"register_orientation_guidance({kind!r}): {parameters.__name__}.kind = "
+                         f"{getattr(parameters, 'kind', None)!r} must be {kind!r}")
+    import sys
+    module = sys._getframe(1).f_globals.get("__name__", "")
+
+    def read(ctx: StackContext) -> StackSpecs:
+        return orientation_guidance_stack(ctx, read_parameters(parameters, ctx.table("guidance")))
+
+    def blocks(sc, model) -> list:
+        return orientation_guidance_blocks(sc, model, block(sc.guidance))
+
+    return register_stack(StackEntry(kind=kind, table="guidance", read=read, blocks=blocks,
+                                     metrics=cross_track_metrics, figures=cross_track_figures,
+                                     offset_owner="with [guidance] the orientation controller",
+                                     note=_observer_note, description=description, module=module),
+                          replace=replace)
+
+
+def _integral_los_block(spec: ILOSSpec):
+    from ..guidance.ilos import IntegralLOSGuidance
+    return IntegralLOSGuidance(spec.path, lookahead=spec.lookahead, integral_gain=spec.integral_gain)
+
+
+register_orientation_guidance("integral_los", parameters=ILOSSpec, block=_integral_los_block,
+                              description="Chapter 3: integral LOS (3.10) with the orientation controller (3.11)")
+
+
+# ----------------------------------------------------------------- Chapter 4: virtual holonomic constraints
+
+def _read_path_following_stack(ctx: StackContext) -> StackSpecs:
+    return StackSpecs(guidance=read_path_following(ctx.table("guidance")),
+                      control=read_vhc_control(ctx.table("control"), with_guidance=True),
+                      observer=read_observer(ctx.table("observer")))
+
+
+def _read_vhc_stack(ctx: StackContext) -> StackSpecs:
+    return StackSpecs(control=read_vhc_control(ctx.table("control"), with_guidance=False),
+                      observer=read_observer(ctx.table("observer")))
+
+
+def _vhc_blocks(sc, model) -> list:
+    """Sensors, observer (4.10), vector field (4.13)-(4.15), heading (4.5) and speed (4.6) control,
+    compensators (4.2), VHC gait (4.1), body-shape control (4.3) or (2.46)."""
+    from ..control.manoeuvring import ConstantReferences, Disabled, HeadingController, SpeedController
+    from ..control.vhc import BodyShapeController, VHCCompensators, VHCGait
+    from ..guidance.vector_field import PathFollowingGuidance
+    from ..observers import CurrentObserver, KnownCurrent
+    from ..sensors import IdealSensors
+    gs, cs, obs, g = sc.guidance, sc.control, sc.observer, sc.gait
+    blocks = [IdealSensors(model)]
+    if gs is None:
+        pass                                    # constant references: no current estimate needed
+    elif obs.enabled:
+        blocks.append(CurrentObserver(gain=obs.gain, z0=obs.initial_state(sc.position)))
+    else:                                       # Section 4.4.5: the known current replaces the observer
+        blocks.append(KnownCurrent(np.asarray(sc.current)))
+    if gs is not None:
+        blocks.append(PathFollowingGuidance(gs.path, speed=gs.speed, k_tran=gs.k_tran, k_int=gs.k_int,
+                                            anti_windup=gs.anti_windup))
+    else:
+        blocks.append(ConstantReferences(heading=cs.heading_ref if cs.heading_ref is not None else sc.heading,
+                                         speed=cs.speed_ref if cs.speed_ref is not None else 0.05))
+    blocks += [
+        HeadingController(epsilon=cs.epsilon, k_n=cs.k_n, k_1=cs.k_1, k_2=cs.k_2) if cs.heading_control
+        else Disabled("heading_control", ("u_phi0",)),
+        SpeedController(k_z=cs.k_z, k_lambda=cs.k_lambda, k_i=cs.k_speed_integral, start_time=cs.speed_start_time,
+                        speed_scale=cs.speed_scale)
+        if cs.speed_control else Disabled("speed_control", ("u_lambda",)),
+        VHCCompensators(lambda_dot0=cs.lambda_dot0),
+        VHCGait(g.amplitude, g.profile, g.phase_shift, phi0_limit=cs.phi0_limit),
+    ]
+    if sc.joint_kind == "pd":
+        blocks.append(BodyShapeController(model, kp=sc.gains.kp, kd=sc.gains.kd, k_u_lambda=sc.feedforward_gains[0],
+                                          k_u_phi=sc.feedforward_gains[1]))
+    else:
+        blocks.append(_joint_controller(sc, model))
+    return blocks
+
+
+def _path_following_metrics(sc, result) -> dict[str, Any]:
+    """The distance to the implicit path as the signal ``path_error`` (m), then :func:`vhc_metrics`."""
+    from ..metrics import vhc_metrics
+    path = sc.guidance.path
+    result.signals["path_error"] = np.array([path.distance((x, y)) for x, y in zip(result["p_x"], result["p_y"])])
+    result.units["path_error"] = "m"
+    return vhc_metrics(result, current=sc.current)
+
+
+def _vhc_metrics(sc, result) -> dict[str, Any]:
+    from ..metrics import vhc_metrics
+    return vhc_metrics(result, current=sc.current, path=False)
+
+
+def _manoeuvring_figures(sc, result, metrics) -> list:
+    from .. import plotting
+    path = sc.guidance.path if sc.guidance is not None else None
+    return [("manoeuvring.png", plotting.manoeuvring_figure(result, path))]
+
+
+_VHC = dict(blocks=_vhc_blocks, figures=_manoeuvring_figures, gait_frequency=False,
+            joint_kinds=("pd", "feedback_linearizing"))
+
+register_stack(kind="path_following", table="guidance", read=_read_path_following_stack,
+               metrics=_path_following_metrics, tables=("joint_control", "guidance", "control", "observer"),
+               offset_owner="with [guidance] the heading controller",
+               description="Chapter 4: path-following vector field (4.13)-(4.15) with VHC control (4.1)-(4.6)",
+               **_VHC)
+register_stack(kind="vhc", table="control", read=_read_vhc_stack, metrics=_vhc_metrics,
+               tables=("joint_control", "control", "observer"), offset_owner="the heading controller (4.5)",
+               description="Chapter 4, Stage 2 alone: VHC heading and speed control to constant references",
+               **_VHC)
+
+
+# ----------------------------------------------------------------- Chapter 6: set-based guidance
+
+def _read_set_based_stack(ctx: StackContext) -> StackSpecs:
+    guidance = read_set_based(ctx.table("guidance"), ctx.robot, ctx.position)
+    control = read_heading_pd(ctx.table("control"))
+    otab = ctx.table("observer")
+    observer = None
+    if guidance.current_compensation:
+        observer = read_observer(otab)
+    elif otab.data:
+        raise ScenarioError("observer: set guidance.current_compensation = true to use the current observer")
+    if any(ctx.current) and not guidance.current_compensation:
+        ctx.warn("current.velocity: set-based guidance assumes no current (Assumption 12); consider "
+                 "guidance.current_compensation = true")
+    return StackSpecs(guidance=guidance, control=control, observer=observer)
+
+
+def _set_based_blocks(sc, model) -> list:
+    """Sensors, [observer], Algorithm 1 (sampled), θ_ref filter (3.13), heading PD (6.8), gait (6.1),
+    joint control."""
+    from ..control.filters import ThirdOrderReferenceFilter
+    from ..control.manoeuvring import HeadingPD
+    from ..gaits import OffsetInputGait
+    from ..guidance.set_based import SetBasedGuidance
+    from ..observers import CurrentObserver
+    from ..sensors import IdealSensors
+    gs, cs, g = sc.guidance, sc.control, sc.gait
+    blocks = [IdealSensors(model)]
+    if gs.current_compensation:
+        obs = sc.observer
+        blocks.append(CurrentObserver(gain=obs.gain, z0=obs.initial_state(sc.position)))
+    blocks += [
+        SetBasedGuidance(StraightLine(gs.point, gs.direction), gs.obstacles, path_gain=gs.path_gain,
+                         circle_gain=gs.circle_gain, path_speed=gs.path_speed, circle_speed=gs.circle_speed,
+                         smoothing_gain=gs.smoothing_gain, smoothing_delay=gs.smoothing_delay,
+                         sample_period=gs.sample_period, current_compensation=gs.current_compensation),
+        ThirdOrderReferenceFilter("theta_ref_filter", input="theta_ref",
+                                  outputs=("theta_ref_filtered", "dtheta_ref", "ddtheta_ref"),
+                                  omega=cs.reference_omega, zeta=cs.reference_zeta, x0=sc.heading),
+        HeadingPD(k_p=cs.k_p, k_d=cs.k_d, limit=cs.offset_limit),
+        OffsetInputGait(g.amplitude, np.asarray(g.profile), g.frequency, g.phase_shift),
+        _joint_controller(sc, model),
+    ]
+    return blocks
+
+
+def _set_based_metrics(sc, result) -> dict[str, Any]:
+    from ..metrics import set_based_metrics
+    return set_based_metrics(result)
+
+
+def _obstacle_figures(sc, result, metrics) -> list:
+    from .. import plotting
+    return [("obstacle_avoidance.png", plotting.obstacle_figure(result, sc.guidance, metrics))]
+
+
+register_stack(kind="set_based", table="guidance", read=_read_set_based_stack, blocks=_set_based_blocks,
+               metrics=_set_based_metrics, figures=_obstacle_figures,
+               tables=("joint_control", "guidance", "control", "observer"),
+               offset_owner="with [guidance] the heading controller",
+               description="Chapter 6: set-based path following with obstacle avoidance (Algorithm 1)")

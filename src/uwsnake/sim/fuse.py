@@ -237,6 +237,35 @@ def _f(t, bm, y, z, p, ext, s, g, out):
 
 
 @njit
+def _segment_start(seg, a, b, y, z, p, ext, s, g, seg_due, due_table, t_grid, Z, filled, info):
+    """The discrete updates due at the start a of segment seg (Z[0] refreshed on the first); for a
+    loop without continuous states also the grid rows up to b. Returns the number of filled rows."""
+    if seg_due[seg] >= 0:
+        update(a, y, z, p, ext, s, g, due_table[seg_due[seg]])
+        if seg == 0:
+            for i in range(z.shape[0]):
+                Z[0, i] = z[i]
+    if y.shape[0] == 0:
+        while filled < t_grid.shape[0] and t_grid[filled] <= b + 1e-12:
+            for i in range(z.shape[0]):
+                Z[filled, i] = z[i]
+            filled += 1
+        info[0] = filled
+        info[1] = b
+    return filled
+
+
+@njit
+def _stop(info, filled, t, n_rhs, code):
+    """Record where and why an integrator stopped; returns the status code."""
+    info[0] = filled
+    info[1] = t
+    info[2] = n_rhs
+    info[3] = code
+    return code
+
+
+@njit
 def integrate(x0, z, p, ext, seg_t, seg_due, due_table, t_grid, X, Z, rtol, atol, max_step, max_rhs, info, y_last):
     """Dormand-Prince 5(4) over the segments [seg_t[i], seg_t[i+1]] with SciPy-RK45 step control.
 
@@ -267,28 +296,14 @@ def integrate(x0, z, p, ext, seg_t, seg_due, due_table, t_grid, X, Z, rtol, atol
         a = seg_t[seg]
         b = seg_t[seg + 1]
         bm = np.nextafter(b, -np.inf)
-        if seg_due[seg] >= 0:
-            update(a, y, z, p, ext, s, g, due_table[seg_due[seg]])
-            if seg == 0:
-                for i in range(z.shape[0]):
-                    Z[0, i] = z[i]
+        filled = _segment_start(seg, a, b, y, z, p, ext, s, g, seg_due, due_table, t_grid, Z, filled, info)
         t = a
         if n == 0:
-            while filled < n_out and t_grid[filled] <= b + 1e-12:
-                for i in range(z.shape[0]):
-                    Z[filled, i] = z[i]
-                filled += 1
-            info[0] = filled
-            info[1] = b
             continue
         _f(t, bm, y, z, p, ext, s, g, f)
         n_rhs += 1
         if not _finite(f):
-            info[0] = filled
-            info[1] = t
-            info[2] = n_rhs
-            info[3] = 3
-            return 3
+            return _stop(info, filled, t, n_rhs, 3)
         interval = abs(b - a)
         for i in range(n):
             scale[i] = atol + abs(y[i]) * rtol
@@ -312,11 +327,7 @@ def integrate(x0, z, p, ext, seg_t, seg_due, due_table, t_grid, X, Z, rtol, atol
             h1 = (0.01 / _pymax(d1, d2)) ** (1.0 / 5.0)
         h_abs = _pymin(_pymin(_pymin(100.0 * h0, h1), interval), max_step)
         if not math.isfinite(h_abs):
-            info[0] = filled
-            info[1] = t
-            info[2] = n_rhs
-            info[3] = 3
-            return 3
+            return _stop(info, filled, t, n_rhs, 3)
         while t != b:
             min_step = 10.0 * abs(np.nextafter(t, np.inf) - t)
             if h_abs > max_step:
@@ -329,17 +340,9 @@ def integrate(x0, z, p, ext, seg_t, seg_due, due_table, t_grid, X, Z, rtol, atol
             h = 0.0
             while not step_accepted:
                 if not (h_abs >= min_step):
-                    info[0] = filled
-                    info[1] = t
-                    info[2] = n_rhs
-                    info[3] = 1
-                    return 1
+                    return _stop(info, filled, t, n_rhs, 1)
                 if n_rhs > max_rhs:
-                    info[0] = filled
-                    info[1] = t
-                    info[2] = n_rhs
-                    info[3] = 4
-                    return 4
+                    return _stop(info, filled, t, n_rhs, 4)
                 h = h_abs
                 t_new = t + h
                 if t_new - b > 0.0:
@@ -372,11 +375,7 @@ def integrate(x0, z, p, ext, seg_t, seg_due, due_table, t_grid, X, Z, rtol, atol
                     acc2 += q * q
                 error_norm = math.sqrt(acc2) / math.sqrt(n)
                 if not math.isfinite(error_norm):
-                    info[0] = filled
-                    info[1] = t
-                    info[2] = n_rhs
-                    info[3] = 3
-                    return 3
+                    return _stop(info, filled, t, n_rhs, 3)
                 if error_norm < 1.0:
                     if error_norm == 0.0:
                         factor = 10.0
@@ -395,11 +394,7 @@ def integrate(x0, z, p, ext, seg_t, seg_due, due_table, t_grid, X, Z, rtol, atol
             if not _finite(y_new):
                 for i in range(n):
                     y_last[i] = y_new[i]
-                info[0] = filled
-                info[1] = t_new
-                info[2] = n_rhs
-                info[3] = 2
-                return 2
+                return _stop(info, filled, t_new, n_rhs, 2)
             hi = filled
             while hi < n_out and t_grid[hi] <= t_new + 1e-12:
                 hi += 1
@@ -439,7 +434,18 @@ def integrate(x0, z, p, ext, seg_t, seg_due, due_table, t_grid, X, Z, rtol, atol
     return 0
 '''
 
-_STATUS_MESSAGES = {1: "step", 2: "state", 3: "rhs", 4: "budget"}
+# Many robots of the same structure at once: one thread per robot (numba prange), each with its
+# own adaptive step sequence, in compiled code from start to end.
+_BATCH = '''
+
+@njit(parallel=True)
+def integrate_batch_{name}(X0, Z0, P, ext, seg_t, seg_due, due_table, t_grid, XA, ZA, rtol, atol, max_step, max_rhs,
+                  INFO, YL, CODES):
+    for r in prange(X0.shape[0]):
+        z = Z0[r].copy()
+        CODES[r] = {fn}(X0[r], z, P[r], ext, seg_t, seg_due, due_table, t_grid, XA[r], ZA[r], rtol, atol,
+                       max_step, max_rhs, INFO[r], YL[r])
+'''
 
 
 class FusedLoop:
@@ -469,7 +475,10 @@ class FusedLoop:
         head = _HEADER.format(name=loop.name, blocks=", ".join(f"{b.name} ({type(b).__name__})" for b in loop.order),
                               fingerprint=package_fingerprint())
         consts = [f"NS = {max(self.layout.n_signals, 1)}", f"NG = {max(self.layout.n_gather, 1)}"]
-        self.source = "\n".join([head, *dict.fromkeys(imports), "", *consts, "", "", *body, _INTEGRATOR])
+        from .stiff import bdf_source
+        self.source = "\n".join([head, "from numba import prange", *dict.fromkeys(imports), "", *consts, "", "",
+                                 *body, _INTEGRATOR, bdf_source(), _BATCH.format(name="rk45", fn="integrate"),
+                                 _BATCH.format(name="bdf", fn="integrate_bdf")])
         self.module = compile_source(self.source, prefix="loop")
         self._ext = np.zeros(1)
         self._s = np.empty(max(self.layout.n_signals, 1))
@@ -524,20 +533,22 @@ class FusedLoop:
             return z
         return u
 
-    def log(self, t, X, Z) -> dict[str, np.ndarray]:
-        """The logged block signals on a grid: name -> array (T,) or (T, k), from ``log_grid``.
+    def log(self, t, X, Z, params=None) -> dict[str, np.ndarray]:
+        """The logged block signals on a grid: name -> array (T,) or (T, k), from ``log_grid``
+        (``params``: another parameter vector of the same structure, default this loop's).
 
         Rows after a row whose evaluation raises are NaN (a failed run keeps what it computed)."""
+        P = self.params if params is None else np.ascontiguousarray(params, dtype=np.float64)
         t = np.ascontiguousarray(t, dtype=np.float64)
         X = np.ascontiguousarray(X, dtype=np.float64)
         Z = np.ascontiguousarray(Z, dtype=np.float64).reshape(len(t), -1)
         S = np.full((len(t), len(self._log_idx)), np.nan)
         try:
-            self.module.log_grid(t, X, Z, self.params, self._ext, self._log_idx, S)
+            self.module.log_grid(t, X, Z, P, self._ext, self._log_idx, S)
         except Exception:                      # a kernel raised: log row by row up to the failure
             for r in range(len(t)):
                 try:
-                    self.module.log_grid(t[r:r + 1], X[r:r + 1], Z[r:r + 1], self.params, self._ext,
+                    self.module.log_grid(t[r:r + 1], X[r:r + 1], Z[r:r + 1], P, self._ext,
                                          self._log_idx, S[r:r + 1])
                 except Exception:
                     S[r:] = np.nan
@@ -551,10 +562,34 @@ class FusedLoop:
         return out
 
     # ------------------------------------------------------------------ simulation
+    #: the solver methods with a compiled integrator
+    COMPILED_METHODS = ("RK45", "BDF")
+
+    def segments(self, t_start: float, t_final: float):
+        """``(seg_t, seg_due, due_table)``: the integration segments between breakpoints and sample
+        instants, and which sampled blocks are due at each segment start (-1: none)."""
+        loop = self.loop
+        samples = loop.sample_times(t_start, t_final) if loop.sampled else []
+        bps = sorted({float(t_start), float(t_final), *map(float, loop.breakpoints(t_start, t_final)), *samples})
+        sample_set = {s: i for i, s in enumerate(samples)}
+        n_sampled = max(len(loop.sampled_blocks), 1)
+        due_table = np.zeros((max(len(samples), 1), n_sampled), dtype=np.bool_)
+        for s, i in sample_set.items():
+            due_table[i, :len(loop.sampled_blocks)] = loop.due(s, t_start)
+        seg_due = np.array([sample_set.get(a, -1) for a in bps[:-1]], dtype=np.int64)
+        return np.asarray(bps, dtype=np.float64), seg_due, due_table
+
+    def _method(self, solver) -> str:
+        if solver.method not in self.COMPILED_METHODS:
+            raise ValueError(f"solver.method = {solver.method!r}: the compiled integrators are "
+                             f"{', '.join(self.COMPILED_METHODS)}")
+        return solver.method
+
     def simulate(self, t_final: float, *, t_start: float = 0.0, output_step: float = 0.01, solver=None,
                  x0=None, z0=None):
-        """Integrate with the compiled RK45 (same contract as :func:`uwsnake.sim.simulate`)."""
-        from .simulate import Result, SolverOptions, _bad, _too_many, output_grid
+        """Integrate with the compiled RK45 (Dormand–Prince) or BDF (:mod:`uwsnake.sim.stiff`), as
+        ``solver.method`` says (same contract as :func:`uwsnake.sim.simulate`)."""
+        from .simulate import Result, SolverOptions, _bad, output_grid
         solver = SolverOptions() if solver is None else solver
         loop = self.loop
         names = loop.state_names
@@ -570,44 +605,89 @@ class FusedLoop:
             return Result(t=t_grid[:1].copy(), states=X[:1].copy(), state_names=names, status="failed",
                           message=f"initial state {_bad(names, x)} is not finite", n_rhs=0,
                           discrete=Z[:1].copy(), discrete_names=loop.discrete_state_names)
-        samples = loop.sample_times(t_start, t_final) if loop.sampled else []
-        bps = sorted({float(t_start), float(t_final), *map(float, loop.breakpoints(t_start, t_final)), *samples})
-        seg_t = np.asarray(bps, dtype=np.float64)
-        sample_set = {s: i for i, s in enumerate(samples)}
-        n_sampled = max(len(loop.sampled_blocks), 1)
-        due_table = np.zeros((max(len(samples), 1), n_sampled), dtype=np.bool_)
-        for s, i in sample_set.items():
-            due_table[i, :len(loop.sampled_blocks)] = loop.due(s, t_start)
-        seg_due = np.array([sample_set.get(a, -1) for a in bps[:-1]], dtype=np.int64)
-        rtol = max(float(solver.rtol), 100 * np.finfo(float).eps)
+        seg_t, seg_due, due_table = self.segments(t_start, t_final)
+        method = self._method(solver)
+        integrate = self.module.integrate if method == "RK45" else self.module.integrate_bdf
         info = np.zeros(4)
         y_last = np.zeros(x.size)
-        status, message = "ok", ""
+        error = ""
         try:
-            code = self.module.integrate(x, z, self.params, self._ext, seg_t, seg_due, due_table, t_grid, X, Z,
-                                         rtol, float(solver.atol), float(solver.max_step),
-                                         int(solver.max_evaluations), info, y_last)
+            code = integrate(x, z, self.params, self._ext, seg_t, seg_due, due_table, t_grid, X, Z,
+                             max(float(solver.rtol), 100 * np.finfo(float).eps), float(solver.atol),
+                             float(solver.max_step), int(solver.max_evaluations), info, y_last)
         except Exception as exc:               # a kernel raised (an input outside its domain)
-            code = -1
-            message = (f"simulation stopped at t = {info[1]:.6g} s (last completed step): "
-                       f"{type(exc).__name__}: {exc}")
+            code, error = -1, f"{type(exc).__name__}: {exc}"
+        return self._result(code, info, y_last, error, t_grid, X, Z, method, solver)
+
+    def _result(self, code, info, y_last, error, t_grid, X, Z, method, solver):
+        """The :class:`~uwsnake.sim.simulate.Result` of one integration from its status and info."""
+        from .simulate import Result, _bad, _too_many
+        names = self.loop.state_names
         filled, t_reached, n_rhs = int(info[0]), float(info[1]), int(info[2])
-        if code != 0:
-            status = "failed"
-            if code == 1:
-                message = (f"solver RK45 failed at t = {t_reached:.6g} s: "
-                           "Required step size is less than spacing between numbers.")
-            elif code == 2:
-                message = f"state {_bad(names, y_last)} became non-finite at t = {t_reached:.6g} s"
-            elif code == 3:
-                message = (f"solver RK45 failed at t = {t_reached:.6g} s: the derivative became non-finite "
-                           "(the state left the model's domain or overflowed)")
-            elif code == 4:
-                message = _too_many(solver, t_reached)
-        res = Result(t=t_grid[:filled].copy(), states=X[:filled].copy(), state_names=names, status=status,
-                     message=message, n_rhs=n_rhs, discrete=Z[:filled].copy(),
-                     discrete_names=loop.discrete_state_names)
-        return res
+        message = ""
+        if code == -1:
+            message = f"simulation stopped at t = {t_reached:.6g} s (last completed step): {error}"
+        elif code == 1:
+            message = (f"solver {method} failed at t = {t_reached:.6g} s: "
+                       "Required step size is less than spacing between numbers.")
+        elif code == 2:
+            message = f"state {_bad(names, y_last)} became non-finite at t = {t_reached:.6g} s"
+        elif code == 3:
+            message = (f"solver {method} failed at t = {t_reached:.6g} s: the derivative became non-finite "
+                       "(the state left the model's domain or overflowed)")
+        elif code == 4:
+            message = _too_many(solver, t_reached)
+        return Result(t=t_grid[:filled].copy(), states=X[:filled].copy(), state_names=names,
+                      status="ok" if code == 0 else "failed", message=message, n_rhs=n_rhs,
+                      discrete=Z[:filled].copy(), discrete_names=self.loop.discrete_state_names)
+
+    def simulate_batch(self, params, x0, z0, t_final: float, *, t_start: float = 0.0, output_step: float = 0.01,
+                       solver=None) -> list:
+        """Simulate B robots of this structure in one compiled call, one thread per robot.
+
+        ``params`` (B, len(self.params)), ``x0`` (B, n_states), ``z0`` (B, n_discrete): each robot's
+        parameter vector (:meth:`parameters_of` of a loop of the same structure) and initial
+        states. Every robot has its own adaptive steps; a robot whose run fails is marked failed
+        with its message and time, the others are unaffected. Returns one
+        :class:`~uwsnake.sim.simulate.Result` per robot.
+        """
+        from .simulate import SolverOptions, output_grid
+        solver = SolverOptions() if solver is None else solver
+        P = np.ascontiguousarray(params, dtype=np.float64)
+        X0 = np.ascontiguousarray(x0, dtype=np.float64)
+        Z0 = np.ascontiguousarray(z0, dtype=np.float64).reshape(len(X0), -1)
+        B = len(X0)
+        if P.shape != (B, self.params.size):
+            raise ValueError(f"params has shape {P.shape}: must be ({B}, {self.params.size})")
+        t_grid = output_grid(t_start, t_final, output_step)
+        XA = np.empty((B, len(t_grid), X0.shape[1]))
+        ZA = np.empty((B, len(t_grid), Z0.shape[1]))
+        XA[:, 0] = X0
+        ZA[:, 0] = Z0
+        seg_t, seg_due, due_table = self.segments(t_start, t_final)
+        method = self._method(solver)
+        INFO = np.zeros((B, 4))
+        YL = np.zeros((B, X0.shape[1]))
+        CODES = np.zeros(B, dtype=np.int64)
+        args = (max(float(solver.rtol), 100 * np.finfo(float).eps), float(solver.atol), float(solver.max_step),
+                int(solver.max_evaluations))
+        batch = self.module.integrate_batch_rk45 if method == "RK45" else self.module.integrate_batch_bdf
+        finite = np.all(np.isfinite(X0), axis=1)
+        try:
+            if finite.all():
+                batch(X0, Z0, P, self._ext, seg_t, seg_due, due_table, t_grid, XA, ZA, *args, INFO, YL, CODES)
+                return [self._result(int(CODES[r]), INFO[r], YL[r], "", t_grid, XA[r], ZA[r], method, solver)
+                        for r in range(B)]
+        except Exception:                      # a kernel raised in some robot: run them one by one
+            pass
+        out = []
+        for r in range(B):
+            sub = FusedLoop.__new__(FusedLoop)
+            sub.__dict__.update(self.__dict__)
+            sub.params = P[r]
+            out.append(sub.simulate(t_final, t_start=t_start, output_step=output_step, solver=solver,
+                                    x0=X0[r], z0=Z0[r]))
+        return out
 
 
 def fuse(loop: ClosedLoop) -> FusedLoop:

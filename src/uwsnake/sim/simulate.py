@@ -11,7 +11,7 @@ from scipy.integrate import BDF, DOP853, LSODA, RK23, RK45, Radau
 
 from .blocks import ClosedLoop
 
-__all__ = ["SolverOptions", "Result", "simulate", "SOLVERS", "BACKENDS"]
+__all__ = ["SolverOptions", "Result", "simulate", "runs_compiled", "SOLVERS", "BACKENDS"]
 
 BACKENDS = ("auto", "compiled", "python")
 SOLVERS = {"RK45": RK45, "RK23": RK23, "DOP853": DOP853, "LSODA": LSODA, "BDF": BDF, "Radau": Radau}
@@ -23,16 +23,17 @@ class SolverOptions:
 
     The thesis used Matlab's ode15s/ode45 with ``rtol = atol = 1e-5``; those tolerances are
     the default. The feedback-linearised loops of Chapter 2 are not stiff, so the default
-    method is Dormand–Prince ``RK45`` (as ode45); ``LSODA`` switches between Adams and BDF by
-    itself and suits stiff loops (PD joint laws on the complex model).
+    method is Dormand–Prince ``RK45`` (as ode45); ``BDF`` (as ode15s) suits stiff loops (PD
+    joint laws on the complex model, position servos). Both run compiled on fused loops; SciPy's
+    ``LSODA``, ``Radau``, ``RK23`` and ``DOP853`` stay selectable, fed by the compiled loop.
 
     ``max_evaluations`` bounds the right-hand-side evaluations: a problem so stiff (or so badly
     scaled) that the solver crawls ends as a failed run with a message instead of never returning.
 
-    ``backend``: ``"auto"`` runs loops that :mod:`uwsnake.sim.fast` supports (gait + feedback-
-    linearising joint control + either model, with RK45) on the compiled backend, everything
-    else on SciPy; ``"compiled"`` insists on the compiled backend; ``"python"`` never uses it.
-    Both backends take the same steps (same tableau, error norm and step control).
+    ``backend``: ``"auto"`` fuses every loop whose blocks all have compiled kernels
+    (:mod:`uwsnake.sim.fuse`) and evaluates the others block by block; ``"compiled"`` insists on
+    the fused loop; ``"python"`` evaluates the blocks one by one (the reference of the tests).
+    The compiled RK45 takes the same steps as SciPy's (same tableau, error norm and step control).
     """
 
     method: str = "RK45"
@@ -69,7 +70,7 @@ class Result:
         Loop state on the grid.
     state_names : tuple of str
     status : str
-        ``"ok"`` or ``"failed"``.
+        ``"ok"``, ``"failed"`` or ``"interrupted"`` (Ctrl-C; the grid up to that point).
     message : str
         Why and when a failed run stopped (empty when ok).
     signals : dict of str -> ndarray
@@ -132,9 +133,10 @@ def simulate(loop: ClosedLoop, t_final: float, *, t_start: float = 0.0, output_s
     good step with ``status = "failed"`` and a message giving time and cause.
 
     Backends: a loop whose blocks all have compiled kernels is fused into one compiled
-    right-hand side (:mod:`uwsnake.sim.fuse`); with ``method = "RK45"`` the compiled integrator
-    runs the whole simulation, with another method SciPy's solver is fed by the fused right-hand
-    side. ``backend = "python"`` (or a loop with Python-only blocks) evaluates the blocks one by one.
+    right-hand side (:mod:`uwsnake.sim.fuse`); with ``method = "RK45"`` or ``"BDF"`` a compiled
+    integrator runs the whole simulation (Dormand–Prince 5(4), or the variable-order BDF of
+    :mod:`uwsnake.sim.stiff` for stiff loops), with another method SciPy's solver is fed by the
+    fused right-hand side. ``backend = "python"`` (or a loop with Python-only blocks) evaluates the blocks one by one.
 
     Parameters
     ----------
@@ -165,7 +167,7 @@ def simulate(loop: ClosedLoop, t_final: float, *, t_start: float = 0.0, output_s
         reason = fuse.unfusable_reason(loop)
         if reason is None:
             fused = fuse.fuse(loop)
-            if solver.method == "RK45":
+            if solver.method in fused.COMPILED_METHODS:
                 res = fused.simulate(t_final, t_start=t_start, output_step=output_step, solver=solver, x0=x, z0=z)
                 if progress is not None:
                     progress(1.0)
@@ -179,6 +181,15 @@ def simulate(loop: ClosedLoop, t_final: float, *, t_start: float = 0.0, output_s
         upd = (lambda t, y, zz: loop.update(t, y, None, zz, t0=t_start))
     return _simulate_scipy(loop, rhs, upd, t_final, t_start=t_start, output_step=output_step, solver=solver,
                            x=x, z=z, progress=progress)
+
+
+def runs_compiled(loop: ClosedLoop, solver: SolverOptions) -> bool:
+    """Whether :func:`simulate` runs ``loop`` wholly in a compiled integrator (no Python inside
+    the run, so a Ctrl-C can only be acted on when it returns)."""
+    if solver.backend == "python" or solver.method not in ("RK45", "BDF"):
+        return False
+    from . import fuse
+    return fuse.unfusable_reason(loop) is None
 
 
 def output_grid(t_start: float, t_final: float, output_step: float) -> np.ndarray:
@@ -265,6 +276,8 @@ def _simulate_scipy(loop, rhs, upd, t_final, *, t_start, output_step, solver, x,
             x = ode.y
     except _Stop as exc:
         status, message = "failed", str(exc)
+    except KeyboardInterrupt:                  # Ctrl-C: keep the grid computed so far
+        status, message = "interrupted", f"interrupted (Ctrl-C) at t = {t_now:.6g} s"
     except (ArithmeticError, ValueError, np.linalg.LinAlgError) as exc:
         status, message = "failed", (f"simulation stopped at t = {last_t[0]:.6g} s (last completed step at "
                                      f"{t_now:.6g} s): {type(exc).__name__}: {exc}")
@@ -282,7 +295,7 @@ def _simulate_scipy(loop, rhs, upd, t_final, *, t_start, output_step, solver, x,
 def _too_many(solver: "SolverOptions", t: float) -> str:
     return (f"solver {solver.method} stopped at t = {t:.6g} s after solver.max_evaluations = "
             f"{solver.max_evaluations} evaluations: the problem is too stiff or badly scaled for this method "
-            "(try method = \"LSODA\" or check the parameters)")
+            "(try method = \"BDF\" or check the parameters)")
 
 
 def _bad(names, y) -> str:

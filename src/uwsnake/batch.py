@@ -1,0 +1,202 @@
+"""Many robots at once: batched compiled simulation with labelled results (issue 13).
+
+:func:`simulate_batch` runs a scenario over a grid of overrides. Cells of the same structure —
+the same diagram and sizes, the same output grid, breakpoints and sample instants, the same
+solver — are simulated together in one compiled call (:meth:`uwsnake.sim.fuse.FusedLoop.simulate_batch`:
+one thread per robot, each with its own adaptive steps, all cores busy in compiled code); cells
+whose structure differs (another number of links, another model) form groups of their own. The
+result is one :class:`xarray.Dataset` with dimensions ``(run, time)``: every logged signal, every
+scalar metric, the status, message and end time of each run, and the swept keys as coordinates
+along ``run`` (named by the dotted key).
+
+A run that fails inside a batch is marked failed with its message and the time it stopped; the
+others are unaffected.
+"""
+
+from __future__ import annotations
+
+import copy
+import itertools
+import time
+from dataclasses import dataclass
+from typing import Any, Iterable, Mapping, Sequence
+
+import numpy as np
+
+from .runner import RunOutcome, finish_run
+from .scenarios import RunScenario, build_loop, load_scenario_data
+from .scenarios.reader import ScenarioError, apply_override
+from .sim.fuse import fuse, unfusable_reason
+from .sim.simulate import simulate
+
+__all__ = ["simulate_batch", "BatchRun", "expand_grid", "outcomes_dataset"]
+
+
+@dataclass
+class BatchRun:
+    """One cell of a batch: its overrides, scenario and outcome."""
+
+    overrides: dict[str, Any]
+    scenario: RunScenario
+    outcome: RunOutcome
+
+
+def expand_grid(grid: Mapping[str, Sequence[Any]] | Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
+    """The cells of ``grid``: a mapping key -> values gives their Cartesian product (first key
+    slowest); a sequence of mappings is taken as the cells themselves."""
+    if isinstance(grid, Mapping):
+        keys = list(grid)
+        for k in keys:
+            if isinstance(grid[k], (str, bytes)) or not isinstance(grid[k], Iterable):
+                raise TypeError(f"overrides_grid[{k!r}] = {grid[k]!r}: must be a sequence of values")
+        return [dict(zip(keys, combo)) for combo in itertools.product(*(list(grid[k]) for k in keys))]
+    cells = [dict(c) for c in grid]
+    for c in cells:
+        if not all(isinstance(k, str) for k in c):
+            raise TypeError(f"overrides_grid: each cell must map dotted keys to values, got {c!r}")
+    return cells
+
+
+def _scenario_data(scenario) -> tuple[str, dict[str, Any]]:
+    if isinstance(scenario, RunScenario):
+        raise TypeError("scenario: pass a built-in name, a file path or a parsed scenario dict (the overrides are "
+                        "applied to the file's data before validation)")
+    if isinstance(scenario, Mapping):
+        data = copy.deepcopy(dict(scenario))
+        return str(data.get("name", "scenario")), data
+    if isinstance(scenario, str):
+        return load_scenario_data(scenario)
+    raise TypeError(f"scenario = {scenario!r}: must be a built-in name, a file path or a scenario dict")
+
+
+def _cell(data: Mapping[str, Any], name: str, overrides: Mapping[str, Any]) -> RunScenario:
+    d = copy.deepcopy(dict(data))
+    for key, value in overrides.items():
+        apply_override(d, key.split("."), value)
+    if "study" in d:
+        raise ScenarioError(f"scenario {name!r} is a study; simulate_batch takes single-run scenarios")
+    return RunScenario.from_dict(d, name=name)
+
+
+def simulate_batch(scenario, overrides_grid, *, block_outputs: bool = True, dataset: bool = True,
+                   signals: Sequence[str] | None = None):
+    """Simulate ``scenario`` over ``overrides_grid`` in batched compiled calls.
+
+    Parameters
+    ----------
+    scenario : str or mapping
+        A built-in name, a TOML path, or a parsed scenario dict.
+    overrides_grid : mapping or sequence of mappings
+        ``{"gait.phase_shift_deg": [30, 40, 50], "current.velocity": [[0, 0], [0.02, 0]]}`` (the
+        Cartesian product) or a list of override dicts, one per run. Keys are the dotted scenario
+        keys of ``--set``.
+    block_outputs : bool
+        Log the block outputs too (references, torques, …), not only the plant's signals.
+    dataset : bool
+        Return an :class:`xarray.Dataset` (default) or the list of :class:`BatchRun`.
+    signals : sequence of str, optional
+        The time series to keep in the Dataset (default: all).
+
+    Returns
+    -------
+    xarray.Dataset or list of BatchRun
+        Dimensions ``(run, time)``; a variable per logged signal (``(run, time)``, NaN after the
+        end of a failed run) and per scalar metric (``(run,)``), ``status``, ``message``,
+        ``t_end``; one coordinate along ``run`` per swept key. ``attrs["units"]`` are the signal
+        units.
+    """
+    name, data = _scenario_data(scenario)
+    cells = expand_grid(overrides_grid)
+    if not cells:
+        raise ValueError("overrides_grid: no cells")
+    scenarios = [_cell(data, name, c) for c in cells]           # validates every cell before any run
+    runs = run_cells(scenarios, block_outputs=block_outputs)
+    batch = [BatchRun(c, sc, o) for c, sc, o in zip(cells, scenarios, runs)]
+    return outcomes_dataset(batch, signals=signals) if dataset else batch
+
+
+def run_cells(scenarios: Sequence[RunScenario], *, block_outputs: bool = True) -> list[RunOutcome]:
+    """Simulate validated scenarios, grouped by compiled structure, each group in one batched call."""
+    loops = [build_loop(sc) for sc in scenarios]
+    groups: dict[Any, list[int]] = {}
+    for i, (sc, loop) in enumerate(zip(scenarios, loops)):
+        if unfusable_reason(loop) is not None or sc.solver.method not in ("RK45", "BDF"):
+            key = ("single", i)
+        else:
+            f = fuse(loop)
+            seg_t, seg_due, due = f.segments(0.0, sc.duration)
+            s = sc.solver
+            key = (f.source, sc.duration, sc.output_step, seg_t.tobytes(), seg_due.tobytes(), due.tobytes(),
+                   s.method, s.rtol, s.atol, s.max_step, s.max_evaluations)
+        groups.setdefault(key, []).append(i)
+    outcomes: list[RunOutcome | None] = [None] * len(scenarios)
+    for key, idx in groups.items():
+        t0 = time.perf_counter()
+        first = scenarios[idx[0]]
+        if key[0] == "single":
+            results = [simulate(loops[idx[0]], first.duration, output_step=first.output_step, solver=first.solver)]
+        else:
+            fl = fuse(loops[idx[0]])
+            P = np.stack([fuse(loops[i]).params for i in idx])
+            X0 = np.stack([loops[i].initial_state() for i in idx])
+            Z0 = np.stack([loops[i].initial_discrete_state() for i in idx]).reshape(len(idx), -1)
+            results = fl.simulate_batch(P, X0, Z0, first.duration, output_step=first.output_step,
+                                        solver=first.solver)
+        wall = (time.perf_counter() - t0) / len(idx)
+        for i, res in zip(idx, results):
+            outcomes[i] = finish_run(scenarios[i], loops[i], res, wall=wall, block_outputs=block_outputs)
+    return outcomes  # type: ignore[return-value]
+
+
+def _coordinate(values: list[Any]):
+    """A coordinate array for the values of one swept key (numbers stay numbers, the rest strings)."""
+    if all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values):
+        return np.asarray(values, dtype=float)
+    return np.asarray([v if isinstance(v, str) else repr(v) for v in values], dtype=object)
+
+
+def outcomes_dataset(batch: Sequence[BatchRun], *, signals: Sequence[str] | None = None):
+    """The labelled Dataset of a batch (see :func:`simulate_batch`)."""
+    import xarray as xr
+    n = len(batch)
+    results = [b.outcome.result for b in batch]
+    longest = max(results, key=lambda r: len(r.t))
+    t = longest.t
+    names = list(dict.fromkeys(k for r in results for k in r.signals))
+    if signals is not None:
+        missing = [s for s in signals if s not in names]
+        if missing:
+            raise ValueError(f"signals: {missing} are not logged; available: {', '.join(names)}")
+        names = list(signals)
+    data_vars: dict[str, Any] = {}
+    units: dict[str, str] = {}
+    for s in names:
+        arr = np.full((n, len(t)), np.nan)
+        for i, r in enumerate(results):
+            if s in r.signals:
+                v = np.asarray(r.signals[s], dtype=float)
+                arr[i, :len(v)] = v
+                units.setdefault(s, r.units.get(s, ""))
+        data_vars[s] = (("run", "time"), arr, {"units": units.get(s, "")})
+    metric_names = list(dict.fromkeys(k for b in batch for k, v in b.outcome.metrics.items()
+                                      if isinstance(v, (int, float)) and not isinstance(v, bool)))
+    from .metrics import metric_unit
+    joint_unit = "rad" if batch[0].scenario.model == "complex" else "m"
+    for m in metric_names:
+        if m in data_vars:
+            continue
+        vals = [b.outcome.metrics.get(m, np.nan) for b in batch]
+        data_vars[m] = (("run",), np.asarray([v if isinstance(v, (int, float)) else np.nan for v in vals], dtype=float),
+                        {"units": metric_unit(m, longest.units, joint_unit=joint_unit)})
+    data_vars["status"] = (("run",), np.asarray([r.status for r in results], dtype=object))
+    data_vars["message"] = (("run",), np.asarray([r.message for r in results], dtype=object))
+    data_vars["t_end"] = (("run",), np.asarray([float(r.t[-1]) if len(r.t) else np.nan for r in results]),
+                          {"units": "s"})
+    keys = list(dict.fromkeys(k for b in batch for k in b.overrides))
+    coords: dict[str, Any] = {"run": np.arange(n), "time": ("time", t, {"units": "s"})}
+    for k in keys:
+        coords[k] = ("run", _coordinate([b.overrides.get(k) for b in batch]))
+    ds = xr.Dataset(data_vars, coords=coords)
+    ds.attrs["scenario"] = batch[0].scenario.name
+    ds.attrs["swept_keys"] = ",".join(keys)
+    return ds

@@ -4,7 +4,7 @@ VENV   ?= .venv
 BIN     = $(VENV)/bin
 OUT    ?= runs
 
-.PHONY: run test venv bench clean
+.PHONY: run test venv bench fuzz clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -21,6 +21,12 @@ run: venv
 test: venv
 	$(BIN)/python -m pip install --quiet -e '.[test]'
 	$(BIN)/python -m pytest
+
+# A longer, randomised run of the scenario fuzzer (tests/test_fuzz.py); CI runs a bounded corpus.
+FUZZ_EXAMPLES ?= 3000
+fuzz: venv
+	$(BIN)/python -m pip install --quiet -e '.[test]'
+	UWSNAKE_FUZZ_EXAMPLES=$(FUZZ_EXAMPLES) $(BIN)/python -m pytest tests/test_fuzz.py --hypothesis-show-statistics
 
 bench: venv
 	$(BIN)/python -m pip install --quiet .

@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import argparse
 import csv
 import json
+import re
 import subprocess
 import sys
 
@@ -173,3 +175,87 @@ def test_evaluation_budget_ends_a_crawling_run(tmp_path, capsys):
     assert main(["run", "case2-control-oriented-lateral-undulation", "--out", str(out), "--no-plots",
                  "--set", "solver.max_evaluations=200", "--set", "solver.backend='python'"]) == 1
     assert "max_evaluations = 200" in capsys.readouterr().err
+
+
+# ----------------------------------------------------------------- issue 12: what a user sees
+
+SUBCOMMANDS = ["run", "analyze", "gait-map", "check-ilos", "compare-hardware", "sweep", "plot-sweep", "scenarios",
+               "show", "report"]
+
+
+def test_the_help_tests_cover_every_subcommand():
+    from uwsnake.cli import _build_parser
+    sub = next(a for a in _build_parser()._actions if isinstance(a, argparse._SubParsersAction))
+    assert sorted(sub.choices) == sorted(SUBCOMMANDS)
+
+
+def test_version(capsys):
+    from uwsnake import __version__
+    with pytest.raises(SystemExit) as exc:
+        main(["--version"])
+    assert exc.value.code == 0
+    assert capsys.readouterr().out.strip() == f"uwsnake {__version__}"
+
+
+@pytest.mark.parametrize("command", SUBCOMMANDS)
+def test_every_subcommand_help_has_a_description_and_an_example(command, capsys):
+    with pytest.raises(SystemExit) as exc:
+        main([command, "--help"])
+    assert exc.value.code == 0
+    text = capsys.readouterr().out
+    usage, _, rest = text.partition("\n\n")
+    description = rest.split("\n\n")[0]
+    assert len(description.split()) >= 12, f"{command}: no one-paragraph description: {description!r}"
+    assert f"example:\n  uwsnake {command}" in text, text
+    for option in ("--set", "--jobs"):
+        if option in usage:           # every option the command takes is explained
+            line = next(ln for ln in text.splitlines() if ln.strip().startswith(option))
+            assert len(line.split()) > 2, f"{command} {option} has no help text"
+    positional = re.search(r"^  scenario\s+(\S.*)$", text, re.M)
+    if " scenario" in usage.replace("uwsnake scenarios", ""):
+        assert positional and "built-in scenario name" in text or "scenario giving" in text, text
+
+
+def test_run_prints_its_warnings_at_the_end_and_records_provenance(tmp_path, capsys):
+    out = tmp_path / "a50"
+    assert main(["run", "adaptive-delta50", "--set", "duration=5", "--out", str(out), "--no-plots"]) == 0
+    captured = capsys.readouterr()
+    assert "ok with 1 warning" in captured.out
+    assert captured.err.strip().splitlines()[-1].startswith("uwsnake: warning: joint offset near saturation")
+    s = json.loads((out / "summary.json").read_text())
+    assert s["warnings"] and "saturation" in s["warnings"][0]
+    assert s["uwsnake_version"] and "git_revision" in s and s["created_utc"].endswith("Z")
+    assert s["config"]["control"]["kind"] == "adaptive_backstepping" and s["config"]["robot"]["n_links"] == 10
+    with open(out / "timeseries.csv") as fh:
+        header = next(csv.reader(fh))
+    assert set(s["units"]) == set(header) and all(s["units"].values())     # one unit per CSV column
+    assert s["metric_units"]["mean_speed"] == "m/s"
+    assert (out / "report.html").exists()                                  # also without figures
+
+
+def test_ilos_run_explains_a_failed_theorem_check(tmp_path, capsys):
+    out = tmp_path / "ilos"
+    assert main(["run", "ilos-straight-line", "--set", "duration=1", "--out", str(out), "--no-plots"]) == 0
+    err = capsys.readouterr().err
+    assert "do not satisfy Theorem 3.1" in err and "sufficient, not necessary" in err
+    s = json.loads((out / "summary.json").read_text())
+    assert any("Theorem 3.1" in w for w in s["warnings"])
+
+
+def test_check_ilos_names_its_crab_angle(capsys):
+    assert main(["check-ilos", "ilos-straight-line"]) == 0
+    out = capsys.readouterr().out
+    assert "crab angle (3.15) at the design speed" in out and "crab_angle_predicted" in out
+
+
+def test_vhc_speed_offset_is_explained():
+    from types import SimpleNamespace
+
+    from uwsnake.explain import run_explanations
+    sc = SimpleNamespace(stack="path_following", control=SimpleNamespace(k_speed_integral=0.0))
+    (w,) = run_explanations(sc, {"speed_offset": 0.028, "v_ref_mean": 0.1})
+    assert "28 %" in w and "k_speed_integral" in w
+    sc.control.k_speed_integral = 0.01
+    assert run_explanations(sc, {"speed_offset": 0.028, "v_ref_mean": 0.1}) == []
+    sc.control.k_speed_integral = 0.0
+    assert run_explanations(sc, {"speed_offset": 0.005, "v_ref_mean": 0.1}) == []

@@ -79,6 +79,7 @@ def _cmd_run(args) -> int:
         from .studies import run_study
         _checked_out(out, args)
         status = run_study(data, out, jobs=args.jobs)
+        _study_report(out)
         print(f"{name}: {'ok' if status == 0 else 'failed'}; outputs in {out}/")
         return status
     sc = RunScenario.from_dict(data, name=name)
@@ -101,6 +102,15 @@ def _cmd_run(args) -> int:
         return 0
     print(f"uwsnake: simulation failed: {outcome.result.message}; partial outputs in {out}/", file=sys.stderr)
     return 1
+
+
+def _study_report(out: Path) -> None:
+    """report.html of a study or comparison from its summary.json and figures; a failure is a warning."""
+    from .report import write_report
+    try:
+        write_report(out)
+    except (OSError, ValueError) as exc:
+        print(f"uwsnake: warning: report.html not written: {exc}", file=sys.stderr)
 
 
 def _print_warnings(warnings) -> None:
@@ -191,6 +201,7 @@ def _cmd_compare_hardware(args) -> int:
     from .compare import compare_hardware
     out = _checked_out(Path(args.out) if args.out else Path("runs") / f"{name}-hardware-comparison", args)
     status, table = compare_hardware(data, name, out)
+    _study_report(out)
     width = max((len(r["label"]) + len(r["unit"]) + 3 for r in table.values()), default=10)
     print(f"{'metric':<{width}}  {'ideal':>10}  {'hardware':>10}  {'change':>10}")
     for row in table.values():
@@ -333,10 +344,10 @@ def _build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--out", help="output directory (default runs/NAME-sweep)")
     sw.add_argument("--set", action="append", metavar="KEY=VALUE", help=_SET_HELP)
     sw.set_defaults(func=_cmd_sweep)
-    ps = sub.add_parser("plot-sweep", help="plot any metric of a sweep.nc written earlier, without re-running",
-                        description="Plot a metric from the NetCDF grid that `uwsnake sweep` writes (sweep.nc: "
-                                    "every metric on the grid of the swept keys), without running anything. "
-                                    "Example: uwsnake plot-sweep runs/showcase-sweep/sweep.nc --metric distance")
+    ps = _sub(sub, "plot-sweep", "plot any metric of a sweep.nc written earlier, without re-running",
+              "Plot a metric from the NetCDF grid that `uwsnake sweep` writes (sweep.nc: every metric on the "
+              "grid of the swept keys), without running anything.",
+              "uwsnake plot-sweep runs/showcase-sweep/sweep.nc --metric distance")
     ps.add_argument("file", help="a sweep.nc written by `uwsnake sweep`")
     ps.add_argument("--metric", required=True, help="the metric to plot (a variable of the file)")
     ps.add_argument("--out", help="output PNG (default: METRIC.png beside the file)")

@@ -63,8 +63,27 @@ def amplitude_profile(scaling: str | Sequence[float], n_links: int) -> np.ndarra
     if len(items) != n_links - 1 or not all(
             isinstance(v, numbers.Real) and not isinstance(v, bool) and math.isfinite(v) for v in items):
         shown = repr(items) if len(repr(items)) <= 120 else f"<a list of {len(items)} items>"
-        raise ValueError(f"gait.scaling = {shown}: must be {allowed}")
+        raise ValueError(f"gait.scaling = {shown}: a list must have N-1 = {n_links - 1} finite numbers")
     return np.asarray(items, dtype=float)
+
+
+def check_gait_arguments(owner: str, *, amplitude, profile, phase_shift, frequency=0.0) -> None:
+    """Type and range checks shared by the gait blocks: a finite amplitude α >= 0, a non-empty
+    1-D profile of finite numbers, a finite phase shift and frequency. Raises ``TypeError`` for a
+    value that is not a number and ``ValueError`` for one out of range, naming the argument."""
+    for arg, v in (("amplitude", amplitude), ("phase_shift", phase_shift), ("frequency", frequency)):
+        if not isinstance(v, numbers.Real) or isinstance(v, bool):
+            raise TypeError(f"{owner}: {arg} = {v!r}: must be a real number, got {type(v).__name__}")
+        if not math.isfinite(v):
+            raise ValueError(f"{owner}: {arg} = {v!r}: must be finite")
+    if amplitude < 0:
+        raise ValueError(f"{owner}: amplitude = {amplitude!r}: must be >= 0 (the sign of a gait is its phase)")
+    if isinstance(profile, (str, bytes)) or not hasattr(profile, "__len__"):
+        raise TypeError(f"{owner}: profile = {profile!r}: must be a sequence of N-1 numbers")
+    g = np.asarray(profile)
+    if g.ndim != 1 or g.size == 0 or g.dtype.kind not in "iuf" or not np.all(np.isfinite(g)):
+        raise ValueError(f"{owner}: profile: must be a non-empty 1-D sequence of finite numbers "
+                         f"(got shape {g.shape}, dtype {g.dtype})")
 
 
 def joint_amplitude_complex(max_link_angle: float, phase_shift: float) -> float:
@@ -181,6 +200,8 @@ class SinusoidalGait(KernelBlock):
     feedthrough = False
 
     def __post_init__(self) -> None:
+        check_gait_arguments(type(self).__name__, amplitude=self.amplitude, profile=self.profile,
+                             phase_shift=self.phase_shift, frequency=self.frequency)
         object.__setattr__(self, "_phase", np.arange(len(self.profile)) * self.phase_shift)
         object.__setattr__(self, "_amp", self.amplitude * np.asarray(self.profile, dtype=float))
         k = len(self.profile)

@@ -22,10 +22,12 @@ import numpy as np
 from .sim.simulate import Result
 
 __all__ = ["write_summary", "write_timeseries", "timeseries_columns", "jsonable", "atomic_path",
-           "check_output_dir", "clear_outputs", "OutputDirError", "OUTPUT_PATTERNS"]
+           "check_output_dir", "clear_outputs", "OutputDirError", "OUTPUT_PATTERNS", "RUN_MARKER"]
 
 #: The files uwsnake writes into an output directory (and so may remove before a new run).
 OUTPUT_PATTERNS = ("summary.json", "timeseries.csv", "*.png", "*.gif", "report.html")
+#: Left in an output directory by a run: the patterns of OUTPUT_PATTERNS are cleared only there.
+RUN_MARKER = ".uwsnake-run"
 #: Prefix of the temporary names files are written under before their rename.
 TMP_PREFIX = ".uwsnake-tmp-"
 
@@ -66,16 +68,22 @@ def clear_outputs(out_dir: Path) -> list[str]:
     """Remove the files a previous run wrote into ``out_dir`` (:data:`OUTPUT_PATTERNS`, and
     leftover temporary files); returns their names.
 
-    Symlinks are removed as links, never followed; directories and other files are kept.
+    The patterns (``*.png``, ``*.gif``) are applied only in a directory that a run has used
+    before (it holds :data:`RUN_MARKER` or a ``summary.json``), so ``--out .`` never deletes a
+    user's own pictures; the fixed names are always removed. Symlinks are removed as links,
+    never followed; directories and other files are kept. Leaves :data:`RUN_MARKER` behind.
     """
     removed = []
     try:
         entries = list(os.scandir(out_dir))
     except OSError:
         return removed
+    names = {e.name for e in entries}
+    used = RUN_MARKER in names or "summary.json" in names
     for entry in entries:
         name = entry.name
-        ours = name.startswith(TMP_PREFIX) or any(fnmatch.fnmatchcase(name, p) for p in OUTPUT_PATTERNS)
+        ours = (name.startswith(TMP_PREFIX) or
+                any(fnmatch.fnmatchcase(name, p) for p in OUTPUT_PATTERNS if used or "*" not in p))
         if not ours:
             continue
         try:
@@ -84,6 +92,10 @@ def clear_outputs(out_dir: Path) -> list[str]:
                 removed.append(name)
         except OSError:
             pass
+    with contextlib.suppress(OSError):
+        marker = Path(out_dir) / RUN_MARKER
+        if not marker.is_symlink():
+            marker.write_text("uwsnake writes its run outputs here; a new run first removes the old ones\n")
     return removed
 
 

@@ -23,7 +23,7 @@ METRIC_UNITS: dict[str, str] = {
     "current_estimate_final": "m/s", "current_estimate_error_final": "m/s",
 }
 
-_METRIC_SUFFIXES = ("_end", "_mean", "_rms", "_max_abs", "_final", "_tail_max", "_error", "_max", "_min")
+_METRIC_SUFFIXES = ("_end", "_mean", "_rms", "_max_abs", "_min_abs", "_final", "_tail_max", "_error", "_max", "_min")
 
 
 def metric_unit(name: str, signal_units: dict[str, str] | None = None, *, joint_unit: str = "rad") -> str:
@@ -38,6 +38,10 @@ def metric_unit(name: str, signal_units: dict[str, str] | None = None, *, joint_
         return METRIC_UNITS[name].format(j=joint_unit)
     if name.endswith("_deg"):
         return "deg"
+    if name.endswith(("_time", "_times")):
+        return "s"
+    if name.endswith(("_ratio", "_fraction")):
+        return "1"
     units = signal_units or {}
     candidates = [name]
     if name.startswith("mean_"):

@@ -306,6 +306,12 @@ def select_stack(top: Any) -> StackEntry:
         c_entry = None
     if c_entry is not None and (not g_raw or c_entry.replaces_guidance):
         return c_entry
+    if not g_raw and c_kind is not None:                 # a [control] kind that names no stack
+        import difflib
+        from .scenarios.reader import TableReader
+        kinds = tuple(sorted(STACKS.kinds(table="control")))
+        if not isinstance(c_kind, str) or difflib.get_close_matches(c_kind, kinds, n=1):
+            TableReader(c_raw, top.key("control")).choice("kind", kinds)    # a typo: "did you mean"
     if g_raw:
         from .scenarios.reader import TableReader
         gtab = TableReader(g_raw, top.key("guidance"))

@@ -110,6 +110,8 @@ def _fmt_value(v: Any, unit: str) -> tuple[str, str]:
             return "null" if x is None else str(x)
         return _fmt_number(float(x))
 
+    if isinstance(v, Mapping):
+        return json.dumps(v, ensure_ascii=False), unit or str(v.get("unit", ""))
     if isinstance(v, (list, tuple)):
         if v and all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in v):
             text = "[" + ", ".join(one(x) for x in v) + "]"
@@ -174,8 +176,10 @@ def _image_uri(path: Path) -> str:
 
 def _figures(out_dir: Path) -> list[Path]:
     """PNG figures (overview first) and the animation, in a stable order."""
-    files = sorted(p for p in out_dir.iterdir() if p.is_file() and p.suffix.lower() in (".png", ".gif"))
-    return sorted(files, key=lambda p: (p.suffix.lower() == ".gif", p.name != "overview.png", p.name))
+    files = sorted(p for p in list(out_dir.iterdir()) + list((out_dir / "figures").glob("*"))
+                   if p.is_file() and p.suffix.lower() in (".png", ".gif"))
+    return sorted(files, key=lambda p: (p.suffix.lower() == ".gif", p.name != "overview.png", p.parent != out_dir,
+                                        p.name))
 
 
 def render_report(summary: Mapping[str, Any], figures: list[Path] = (), *, title: str | None = None) -> str:
@@ -220,9 +224,9 @@ def render_report(summary: Mapping[str, Any], figures: list[Path] = (), *, title
         text, unit = _fmt_value(v, unit)
         if isinstance(v, (str, bool)) or v is None:
             unit = unit if v is None else ""
-        rows.append([k, text, unit, refs.get(k, "")])
-    parts.append(_table(["metric", "value", "unit (SI)", "thesis"], rows, numeric={1}) if rows
-                 else "<p>No metrics.</p>")
+        rows.append([k, text, unit] + ([refs.get(k, "")] if refs else []))
+    header = ["metric", "value", "unit"] + (["thesis"] if refs else [])
+    parts.append(_table(header, rows, numeric={1}) if rows else "<p>No metrics.</p>")
     if refs:
         parts.append("<p>The thesis column quotes the thesis; nothing in the report is computed from it.</p>")
 

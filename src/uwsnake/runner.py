@@ -8,6 +8,7 @@ The metrics and figures beyond the common ones (:func:`~uwsnake.metrics.run_metr
 from __future__ import annotations
 
 import contextlib
+import os
 import sys
 import time
 from dataclasses import dataclass, field
@@ -18,7 +19,7 @@ import numpy as np
 
 from .io import atomic_path, check_output_dir, clear_outputs, timeseries_columns, write_summary, write_timeseries
 from .metrics import metric_unit, run_metrics
-from .scenarios.run import RunScenario, build_loop
+from .scenarios.run import RunScenario, build_loop, require_scenario
 from .sim.logging import log_signals
 from .sim.simulate import Result, runs_compiled, simulate
 
@@ -43,6 +44,7 @@ class RunOutcome:
 def simulate_scenario(sc: RunScenario, *, progress: Callable[[float], None] | None = None,
                       block_outputs: bool = True) -> RunOutcome:
     """Simulate ``sc`` and compute its metrics (no files)."""
+    require_scenario(sc, "simulate_scenario")
     loop = build_loop(sc)
     t0 = time.perf_counter()
     result = simulate(loop, sc.duration, output_step=sc.output_step, solver=sc.solver, progress=progress)
@@ -88,7 +90,10 @@ def execute_run(sc: RunScenario, out_dir: Path, *, progress: Callable[[float], N
     run with what was computed and status "interrupted"; post-processing (logging, metrics,
     figures) never raises: what fails is named in the summary's ``post_processing_errors``.
     """
-    out_dir = check_output_dir(out_dir)
+    require_scenario(sc, "execute_run")
+    if not isinstance(out_dir, (str, os.PathLike)):
+        raise TypeError(f"execute_run: out_dir must be a path, got {type(out_dir).__name__}")
+    out_dir = check_output_dir(out_dir, option="out_dir")
     clear_outputs(out_dir)
     errors: list[str] = []
     interrupted = ""
@@ -209,8 +214,9 @@ def _simulate_interruptibly(sc: RunScenario, loop, progress) -> Result:
 
     Python-level integrators (SciPy's) stop at the interrupt. A compiled integrator cannot be
     stopped from Python (the interrupt arrives only when it returns, and would lose its
-    result), so during one the first Ctrl-C is recorded and the complete result kept, marked
-    interrupted; a second Ctrl-C aborts at once.
+    result), so around one the first Ctrl-C is recorded and the complete result kept, marked
+    interrupted; a second Ctrl-C raises ``KeyboardInterrupt`` (during compilation at once,
+    during the compiled run when it returns, losing its result).
     """
     import signal
     import threading
@@ -222,8 +228,8 @@ def _simulate_interruptibly(sc: RunScenario, loop, progress) -> Result:
         hits.append(time.perf_counter())
         if len(hits) > 1:
             raise KeyboardInterrupt
-        sys.stderr.write("\nuwsnake: interrupt: the compiled integrator stops when its run ends "
-                         "(Ctrl-C again to abort now)\n")
+        sys.stderr.write("\nuwsnake: interrupt noted: the run ends when the compiled integrator returns "
+                         "(Ctrl-C again to abort; its result is then lost)\n")
 
     previous = signal.signal(signal.SIGINT, on_sigint)
     try:

@@ -133,6 +133,8 @@ class VHCGait(KernelBlock):
 
     def __init__(self, amplitude: float, profile: Sequence[float], phase_shift: float, *,
                  phi0_limit: float = math.inf) -> None:
+        from ..gaits import check_gait_arguments
+        check_gait_arguments("VHCGait", amplitude=amplitude, profile=profile, phase_shift=phase_shift)
         self._amp = float(amplitude) * np.asarray(profile, dtype=float)
         self._phase = np.arange(len(self._amp)) * float(phase_shift)
         if not phi0_limit > 0:

@@ -47,6 +47,8 @@ _INT_MAX = 2 ** 63 - 1
 
 def _decode(raw: bytes, source: str) -> str:
     """Scenario bytes as text: UTF-8 without NUL bytes or lone carriage returns, else one line."""
+    if raw.startswith((b"\xff\xfe", b"\xfe\xff")):
+        raise ScenarioError(f"scenario = {source!r}: UTF-16 text, not UTF-8; TOML files must be UTF-8")
     if b"\x00" in raw:
         raise ScenarioError(f"scenario = {source!r}: a binary file (NUL bytes), not a TOML text file")
     if raw.startswith(b"\xef\xbb\xbf"):

@@ -430,7 +430,7 @@ def read_hardware(tab: TableReader) -> HardwareSpec:
         servo_gain=tab.number("servo_gain", 30.0, gt=0),
         servo_damping=tab.number("servo_damping", 0.8, ge=0),
         torque_limit=tab.number("torque_limit", 5.0, gt=0),
-        substeps=tab.number("substeps", 4, integer=True, ge=1))
+        substeps=tab.number("substeps", 4, integer=True, ge=1, lt=1001))
     tab.finish()
     return spec
 

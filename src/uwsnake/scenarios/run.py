@@ -50,6 +50,23 @@ class GaitSpec:
 #: Most entries of gait.offset_schedule (each switch time is a solver restart).
 MAX_SCHEDULE_ENTRIES = 1000
 
+#: Most sample instants of one sampled block in a run (each restarts the integrator).
+MAX_SAMPLE_INSTANTS = 1_000_000
+
+
+def check_sample_period(key: str, period: float | None, duration: float) -> None:
+    """A sample period no longer than the run and giving at most :data:`MAX_SAMPLE_INSTANTS`."""
+    if period is None:
+        return
+    if period > duration:
+        raise ScenarioError(f"{key} = {period:g}: must be <= duration = {duration:g} (no sample would follow "
+                            "the first)")
+    if duration / period > MAX_SAMPLE_INSTANTS:
+        raise ScenarioError(f"{key} = {period:g}: duration / {key.rsplit('.', 1)[-1]} = {duration / period:.3g} "
+                            f"sample instants, more than {MAX_SAMPLE_INSTANTS:g} (each restarts the integrator); "
+                            "raise it or shorten duration")
+
+
 #: Memory the output grid of one run may take (states and logged signals, 8 bytes each).
 MAX_OUTPUT_BYTES = 4 << 30
 
@@ -141,7 +158,15 @@ class RunScenario:
     # ------------------------------------------------------------------ parsing
     @classmethod
     def from_dict(cls, data: Mapping[str, Any], *, name: str = "scenario") -> "RunScenario":
-        """Validate ``data`` (a parsed TOML scenario); raises :class:`ScenarioError`."""
+        """Validate ``data`` (a parsed TOML scenario); raises :class:`ScenarioError`, or
+        ``TypeError`` when ``data`` is not a mapping at all."""
+        if not isinstance(data, Mapping):
+            raise TypeError(f"RunScenario.from_dict: data must be a mapping (a parsed scenario table, e.g. "
+                            f"from tomllib.load), got {type(data).__name__}")
+        if not isinstance(name, str):
+            raise TypeError(f"RunScenario.from_dict: name must be a str, got {type(name).__name__}")
+        from . import check_tree
+        check_tree(data)
         top = TableReader(data)
         name = top.string("name", name)
         description = top.string("description", "")
@@ -241,6 +266,12 @@ class RunScenario:
                                 "remove them")
 
         hardware = read_hardware(top.table("hardware"))
+        periods = [("guidance.sample_period", getattr(specs.guidance, "sample_period", None))]
+        if hardware is not None and hardware.enabled:
+            periods += [("hardware.control_period", hardware.control_period),
+                        ("hardware.sensor_period", hardware.sensor_period)]
+        for key, period in periods:
+            check_sample_period(key, period, duration)
 
         met = top.table("metrics")
         average_from = met.number("average_from", min(10.0, 0.25 * duration), ge=0)
@@ -353,11 +384,19 @@ def _read_offset_value(tab: TableReader, key: str, model: str, amplitude: float,
     return default
 
 
+def require_scenario(sc: Any, where: str) -> None:
+    """``TypeError`` naming the argument unless ``sc`` is a validated :class:`RunScenario`."""
+    if not isinstance(sc, RunScenario):
+        hint = " (validate it first: RunScenario.from_dict(data))" if isinstance(sc, Mapping) else ""
+        raise TypeError(f"{where}: sc must be a RunScenario, got {type(sc).__name__}{hint}")
+
+
 def build_loop(sc: RunScenario) -> ClosedLoop:
     """The closed loop of a scenario (DESIGN.md §2), in its ideal or hardware-like form.
 
     Blocks validate their parameters; their ``ValueError`` becomes a :class:`ScenarioError`.
     """
+    require_scenario(sc, "build_loop")
     try:
         loop = _ideal_loop(sc)
         return _hardware_loop(sc, loop) if sc.hardware_like else loop

@@ -219,7 +219,18 @@ class ClosedLoop(AbstractBlock):
         return np.concatenate(parts) if parts else np.zeros(0)
 
     def _z(self, z) -> np.ndarray:
-        return self.initial_discrete_state() if z is None else np.asarray(z, dtype=float)
+        if z is None:
+            return self.initial_discrete_state()
+        z = np.asarray(z, dtype=float)
+        if z.shape != (len(self.discrete_state_names),):      # compiled kernels do not check bounds
+            raise ValueError(f"z has shape {z.shape}: must be ({len(self.discrete_state_names)},)")
+        return z
+
+    def _x(self, x) -> np.ndarray:
+        x = np.asarray(x, dtype=float)
+        if x.shape != (len(self.state_names),):               # compiled kernels do not check bounds
+            raise ValueError(f"x has shape {x.shape}: must be ({len(self.state_names)},) (the loop's states)")
+        return x
 
     def _eval(self, b: AbstractBlock, t: float, x: np.ndarray, z: np.ndarray, sig: Mapping[str, Any]):
         if b.discrete_state_names:
@@ -231,6 +242,7 @@ class ClosedLoop(AbstractBlock):
         """All signals of the loop at (t, x, z), evaluated block by block (``u``: the external
         inputs of a sub-diagram; ``z``: the discrete state, default the initial one)."""
         sig: dict[str, Any] = dict(u) if u else {}
+        x = self._x(x)
         z = self._z(z)
         for b in self._order:
             sig.update(self._eval(b, t, x, z, sig))
@@ -244,6 +256,7 @@ class ClosedLoop(AbstractBlock):
                     z: np.ndarray | None = None) -> np.ndarray:
         if not self._stateful:
             return np.zeros(0)
+        x = self._x(x)
         z = self._z(z)
         sig = self.signals(t, x, u, z)
         sl, dsl = self._slices, self._dslices
@@ -283,6 +296,7 @@ class ClosedLoop(AbstractBlock):
         (periods counted from ``t0``), applied in evaluation order: a sampled controller sees the
         measurement its sampled sensor took at the same instant."""
         z = np.array(self._z(z), dtype=float)
+        x = self._x(x)
         due = self.due(t, t0)
         if not any(due):
             return z

@@ -265,7 +265,7 @@ def _stop(info, filled, t, n_rhs, code):
     return code
 
 
-@njit
+@njit(nogil=True)
 def integrate(x0, z, p, ext, seg_t, seg_due, due_table, t_grid, X, Z, rtol, atol, max_step, max_rhs, info, y_last):
     """Dormand-Prince 5(4) over the segments [seg_t[i], seg_t[i+1]] with SciPy-RK45 step control.
 
@@ -434,20 +434,6 @@ def integrate(x0, z, p, ext, seg_t, seg_due, due_table, t_grid, X, Z, rtol, atol
     return 0
 '''
 
-# Many robots of the same structure at once: one thread per robot (numba prange), each with its
-# own adaptive step sequence, in compiled code from start to end.
-_BATCH = '''
-
-@njit(parallel=True)
-def integrate_batch_{name}(X0, Z0, P, ext, seg_t, seg_due, due_table, t_grid, XA, ZA, rtol, atol, max_step, max_rhs,
-                  INFO, YL, CODES):
-    for r in prange(X0.shape[0]):
-        z = Z0[r].copy()
-        CODES[r] = {fn}(X0[r], z, P[r], ext, seg_t, seg_due, due_table, t_grid, XA[r], ZA[r], rtol, atol,
-                       max_step, max_rhs, INFO[r], YL[r])
-'''
-
-
 class FusedLoop:
     """A closed loop compiled into one module (see the module docstring).
 
@@ -476,9 +462,8 @@ class FusedLoop:
                               fingerprint=package_fingerprint())
         consts = [f"NS = {max(self.layout.n_signals, 1)}", f"NG = {max(self.layout.n_gather, 1)}"]
         from .stiff import bdf_source
-        self.source = "\n".join([head, "from numba import prange", *dict.fromkeys(imports), "", *consts, "", "",
-                                 *body, _INTEGRATOR, bdf_source(), _BATCH.format(name="rk45", fn="integrate"),
-                                 _BATCH.format(name="bdf", fn="integrate_bdf")])
+        self.source = "\n".join([head, *dict.fromkeys(imports), "", *consts, "", "",
+                                 *body, _INTEGRATOR, bdf_source()])
         self.module = compile_source(self.source, prefix="loop")
         self._ext = np.zeros(1)
         self._s = np.empty(max(self.layout.n_signals, 1))
@@ -642,52 +627,37 @@ class FusedLoop:
                       discrete=Z[:filled].copy(), discrete_names=self.loop.discrete_state_names)
 
     def simulate_batch(self, params, x0, z0, t_final: float, *, t_start: float = 0.0, output_step: float = 0.01,
-                       solver=None) -> list:
-        """Simulate B robots of this structure in one compiled call, one thread per robot.
+                       solver=None, workers: int | None = None) -> list:
+        """Simulate B robots of this structure, each in compiled code, on all cores.
 
         ``params`` (B, len(self.params)), ``x0`` (B, n_states), ``z0`` (B, n_discrete): each robot's
-        parameter vector (:meth:`parameters_of` of a loop of the same structure) and initial
-        states. Every robot has its own adaptive steps; a robot whose run fails is marked failed
-        with its message and time, the others are unaffected. Returns one
-        :class:`~uwsnake.sim.simulate.Result` per robot.
+        parameter vector (the ``params`` of the fused form of a loop of the same structure) and
+        initial states. The compiled integrators release the GIL (``nogil``), so ``workers``
+        threads (default: one per CPU) each run whole robots in compiled code; every robot has its
+        own adaptive steps. A robot whose run fails is marked failed with its message and time; the
+        others are unaffected. Returns one :class:`~uwsnake.sim.simulate.Result` per robot.
         """
-        from .simulate import SolverOptions, output_grid
-        solver = SolverOptions() if solver is None else solver
+        import os
+        from concurrent.futures import ThreadPoolExecutor
         P = np.ascontiguousarray(params, dtype=np.float64)
         X0 = np.ascontiguousarray(x0, dtype=np.float64)
         Z0 = np.ascontiguousarray(z0, dtype=np.float64).reshape(len(X0), -1)
         B = len(X0)
         if P.shape != (B, self.params.size):
             raise ValueError(f"params has shape {P.shape}: must be ({B}, {self.params.size})")
-        t_grid = output_grid(t_start, t_final, output_step)
-        XA = np.empty((B, len(t_grid), X0.shape[1]))
-        ZA = np.empty((B, len(t_grid), Z0.shape[1]))
-        XA[:, 0] = X0
-        ZA[:, 0] = Z0
-        seg_t, seg_due, due_table = self.segments(t_start, t_final)
-        method = self._method(solver)
-        INFO = np.zeros((B, 4))
-        YL = np.zeros((B, X0.shape[1]))
-        CODES = np.zeros(B, dtype=np.int64)
-        args = (max(float(solver.rtol), 100 * np.finfo(float).eps), float(solver.atol), float(solver.max_step),
-                int(solver.max_evaluations))
-        batch = self.module.integrate_batch_rk45 if method == "RK45" else self.module.integrate_batch_bdf
-        finite = np.all(np.isfinite(X0), axis=1)
-        try:
-            if finite.all():
-                batch(X0, Z0, P, self._ext, seg_t, seg_due, due_table, t_grid, XA, ZA, *args, INFO, YL, CODES)
-                return [self._result(int(CODES[r]), INFO[r], YL[r], "", t_grid, XA[r], ZA[r], method, solver)
-                        for r in range(B)]
-        except Exception:                      # a kernel raised in some robot: run them one by one
-            pass
-        out = []
-        for r in range(B):
+        def one(r: int):
             sub = FusedLoop.__new__(FusedLoop)
             sub.__dict__.update(self.__dict__)
             sub.params = P[r]
-            out.append(sub.simulate(t_final, t_start=t_start, output_step=output_step, solver=solver,
-                                    x0=X0[r], z0=Z0[r]))
-        return out
+            sub._s = np.empty_like(self._s)             # scratch of its own: robots run concurrently
+            sub._g = np.empty_like(self._g)
+            return sub.simulate(t_final, t_start=t_start, output_step=output_step, solver=solver, x0=X0[r], z0=Z0[r])
+
+        n = max(1, min(B, workers or os.cpu_count() or 1))
+        if n == 1:
+            return [one(r) for r in range(B)]
+        with ThreadPoolExecutor(n) as pool:
+            return list(pool.map(one, range(B)))
 
 
 def fuse(loop: ClosedLoop) -> FusedLoop:

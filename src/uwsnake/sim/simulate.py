@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import dataclass, field
 from typing import Any, Callable
 
@@ -44,17 +45,18 @@ class SolverOptions:
     max_evaluations: int = 10_000_000
 
     def __post_init__(self) -> None:
-        if self.method not in SOLVERS:
+        if not isinstance(self.method, str) or self.method not in SOLVERS:
             raise ValueError(f"solver.method = {self.method!r}: must be one of {', '.join(SOLVERS)}")
-        if self.backend not in BACKENDS:
+        if not isinstance(self.backend, str) or self.backend not in BACKENDS:
             raise ValueError(f"solver.backend = {self.backend!r}: must be one of {', '.join(BACKENDS)}")
         for key in ("rtol", "atol"):
             v = getattr(self, key)
-            if not (isinstance(v, (int, float)) and 0 < v < 1):
+            if not (isinstance(v, (int, float)) and not isinstance(v, bool) and 0 < v < 1):
                 raise ValueError(f"solver.{key} = {v!r}: must be a number in (0, 1)")
         if not (isinstance(self.max_step, (int, float)) and self.max_step > 0):
             raise ValueError(f"solver.max_step = {self.max_step!r}: must be > 0")
-        if not (isinstance(self.max_evaluations, int) and self.max_evaluations > 0):
+        if not (isinstance(self.max_evaluations, int) and not isinstance(self.max_evaluations, bool)
+                and self.max_evaluations > 0):
             raise ValueError(f"solver.max_evaluations = {self.max_evaluations!r}: must be an integer > 0")
 
 
@@ -151,12 +153,29 @@ def simulate(loop: ClosedLoop, t_final: float, *, t_start: float = 0.0, output_s
     progress : callable, optional
         Called with the fraction done (0..1) after each solver step.
     """
+    if not (hasattr(loop, "state_names") and hasattr(loop, "initial_state")):
+        raise TypeError(f"simulate: loop must be a ClosedLoop, got {type(loop).__name__}")
+    for arg, v in (("t_final", t_final), ("t_start", t_start), ("output_step", output_step)):
+        if not isinstance(v, numbers.Real) or isinstance(v, bool):
+            raise TypeError(f"simulate: {arg} must be a real number, got {type(v).__name__}")
+        if not math.isfinite(v):
+            raise ValueError(f"simulate: {arg} = {v!r}: must be finite")
+    if not isinstance(solver, SolverOptions):
+        raise TypeError(f"simulate: solver must be a SolverOptions, got {type(solver).__name__}"
+                        + (" (SolverOptions(**options))" if isinstance(solver, dict) else ""))
+    if progress is not None and not callable(progress):
+        raise TypeError(f"simulate: progress must be callable or None, got {type(progress).__name__}")
     if not (t_final > t_start):
         raise ValueError(f"duration = {t_final - t_start!r}: must be > 0")
     if not (0 < output_step <= t_final - t_start):
         raise ValueError(f"output_step = {output_step!r}: must be > 0 and <= the duration")
-    x = np.array(loop.initial_state() if x0 is None else x0, dtype=float)
-    z = np.array(loop.initial_discrete_state() if z0 is None else z0, dtype=float)
+    n_points = (t_final - t_start) / output_step + 1.0
+    need = n_points * (len(loop.state_names) + len(getattr(loop, "discrete_state_names", ())) + 1) * 8.0
+    if need > MAX_GRID_BYTES:
+        raise ValueError(f"simulate: t_final = {t_final:g}, output_step = {output_step:g}: {n_points:.3g} output "
+                         f"points need about {need / 2 ** 30:.3g} GiB, more than {MAX_GRID_BYTES / 2 ** 30:g} GiB")
+    x = _initial(x0, loop.initial_state if x0 is None else None, "x0")
+    z = _initial(z0, loop.initial_discrete_state if z0 is None else None, "z0")
     if x.shape != (len(loop.state_names),):
         raise ValueError(f"x0 has shape {x.shape}: must be ({len(loop.state_names)},)")
     if z.shape != (len(loop.discrete_state_names),):
@@ -181,6 +200,21 @@ def simulate(loop: ClosedLoop, t_final: float, *, t_start: float = 0.0, output_s
         upd = (lambda t, y, zz: loop.update(t, y, None, zz, t0=t_start))
     return _simulate_scipy(loop, rhs, upd, t_final, t_start=t_start, output_step=output_step, solver=solver,
                            x=x, z=z, progress=progress)
+
+
+#: Largest state grid :func:`simulate` allocates (states and discrete states, 8 bytes each).
+MAX_GRID_BYTES = 4 << 30
+
+
+def _initial(given, default, arg: str) -> np.ndarray:
+    if given is None:
+        return np.array(default(), dtype=float)
+    if isinstance(given, (str, bytes, dict)):
+        raise TypeError(f"simulate: {arg} must be an array of numbers, got {type(given).__name__}")
+    try:
+        return np.array(given, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise TypeError(f"simulate: {arg} must be an array of numbers ({exc})") from None
 
 
 def runs_compiled(loop: ClosedLoop, solver: SolverOptions) -> bool:

@@ -281,7 +281,7 @@ def _bdf_order_factor(norm, q):
     return norm ** (-1.0 / q)
 
 
-@njit
+@njit(nogil=True)
 def integrate_bdf(x0, z, p, ext, seg_t, seg_due, due_table, t_grid, X, Z, rtol, atol, max_step, max_rhs, info,
                   y_last):
     """SciPy-BDF (variable-order NDF 1-5) over the segments [seg_t[i], seg_t[i+1]].

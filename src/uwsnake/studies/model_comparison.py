@@ -26,7 +26,6 @@ from typing import Any, Callable, Mapping
 import numpy as np
 
 from ..io import write_summary
-from ..parallel import parallel_map
 from ..scenarios.reader import ScenarioError, TableReader
 from ..scenarios.run import RunScenario
 
@@ -129,13 +128,10 @@ class ComparisonStudy:
                               if k in self.cases}}
 
 
-def _run_cell(args) -> dict[str, Any]:
-    """Worker: one simulation of the study (top-level so that it pickles)."""
+def _row(args, sc, out) -> dict[str, Any]:
+    """The table row of one simulation of the study."""
     from ..metrics import time_average
-    from ..runner import simulate_scenario
     study, case, gait, model, current = args
-    sc = study.run_dict(case, gait, model, current)
-    out = simulate_scenario(sc, block_outputs=False)
     r = out.result
     t0, t1 = study.average_window
     stride = max(1, int(round(0.1 / study.output_step)))
@@ -152,7 +148,15 @@ def _run_cell(args) -> dict[str, Any]:
 
 
 def _map(jobs: int, tasks: list, report: Callable[[dict], None]) -> list[dict]:
-    return parallel_map(_run_cell, tasks, jobs=jobs, on_result=lambda k, n, row: report(row))
+    """Every run of ``tasks`` in batched compiled calls (one per model: :func:`uwsnake.batch.run_cells`,
+    all cores busy; ``jobs`` is kept for the command line)."""
+    from ..batch import run_cells
+    scenarios = [t[0].run_dict(*t[1:]) for t in tasks]
+    rows = []
+    for task, sc, out in zip(tasks, scenarios, run_cells(scenarios, block_outputs=False)):
+        rows.append(_row(task, sc, out))
+        report(rows[-1])
+    return rows
 
 
 def run_model_comparison(data: Mapping[str, Any], out_dir: Path, *, jobs: int = 1, verbose: bool | None = None) -> int:

@@ -1,0 +1,103 @@
+"""Robot-seconds simulated per wall second: batched compiled simulation vs one by one (issue 13).
+
+The Chapter 2 loop (Case 2 of Table 2.4, complex model, 20 s per robot, phase shifts spread over
+30–60° so every robot takes its own steps), an ILOS loop (ilos-straight-line, control-oriented)
+and a VHC loop (vhc-straight-line, complex model, compiled BDF), measured side by side in this
+process after a warm-up:
+
+* ``batch B``  — :meth:`FusedLoop.simulate_batch` on B robots (one thread per robot, all cores);
+* ``serial``   — the same B robots one after another through :func:`uwsnake.sim.simulate`
+  (compiled, one core), and, for the Chapter 2 loop, the process pool of ``--jobs`` workers
+  that re-imports, rebuilds and simulates each robot (the pre-batch path of sweeps and studies).
+
+Run:  python benchmarks/bench_batch.py [--sizes 1 10 100 1000] [--jobs 2]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+
+import numpy as np
+
+from uwsnake.scenarios import RunScenario, build_loop, load_scenario_data
+from uwsnake.sim import simulate
+from uwsnake.sim.fuse import fuse
+
+DURATION = {"case2-complex-lateral-undulation": 20.0, "ilos-straight-line": 20.0, "vhc-straight-line": 20.0}
+
+
+def loops(name: str, n: int):
+    out = []
+    for d in np.linspace(30.0, 60.0, n):
+        _, data = load_scenario_data(name, [f"duration={DURATION[name]}", "output_step=0.05",
+                                            f"gait.phase_shift_deg={d:.6f}"])
+        sc = RunScenario.from_dict(data, name=name)
+        out.append((sc, build_loop(sc)))
+    return out
+
+
+def batch_run(cells):
+    sc0, l0 = cells[0]
+    f = fuse(l0)
+    P = np.stack([fuse(l).params for _, l in cells])
+    X0 = np.stack([l.initial_state() for _, l in cells])
+    Z0 = np.stack([l.initial_discrete_state() for _, l in cells]).reshape(len(cells), -1)
+    return f.simulate_batch(P, X0, Z0, sc0.duration, output_step=sc0.output_step, solver=sc0.solver)
+
+
+def serial_run(cells):
+    return [simulate(l, sc.duration, output_step=sc.output_step, solver=sc.solver) for sc, l in cells]
+
+
+def _pool_task(args):
+    name, d = args
+    from uwsnake.runner import simulate_scenario
+    _, data = load_scenario_data(name, [f"duration={DURATION[name]}", "output_step=0.05",
+                                        f"gait.phase_shift_deg={d:.6f}"])
+    return simulate_scenario(RunScenario.from_dict(data, name=name), block_outputs=False).result.status
+
+
+def pool_run(name: str, n: int, jobs: int) -> float:
+    from concurrent.futures import ProcessPoolExecutor
+    t0 = time.perf_counter()
+    with ProcessPoolExecutor(jobs) as ex:
+        list(ex.map(_pool_task, [(name, d) for d in np.linspace(30.0, 60.0, n)]))
+    return time.perf_counter() - t0
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--sizes", type=int, nargs="+", default=[1, 10, 100, 1000])
+    ap.add_argument("--jobs", type=int, default=2)
+    args = ap.parse_args(argv)
+    print(f"{os.cpu_count()} CPUs; robot-s per wall s (higher is better)")
+    print(f"{'loop':34s} {'B':>5s} {'batch':>10s} {'serial':>10s} {'pool':>10s} {'batch/serial':>13s}")
+    for name in DURATION:
+        warm = loops(name, 2)
+        batch_run(warm)
+        serial_run(warm[:1])
+        for n in args.sizes:
+            if name != "case2-complex-lateral-undulation" and n > 100:
+                continue
+            cells = loops(name, n)
+            robot_s = n * DURATION[name]
+            t0 = time.perf_counter()
+            res = batch_run(cells)
+            tb = time.perf_counter() - t0
+            assert all(r.ok for r in res), [r.message for r in res if not r.ok][:1]
+            ts = float("nan")
+            if n <= 100:
+                t0 = time.perf_counter()
+                serial_run(cells)
+                ts = time.perf_counter() - t0
+            tp = pool_run(name, n, args.jobs) if (name.startswith("case2") and n <= 100) else float("nan")
+            print(f"{name:34s} {n:5d} {robot_s / tb:10.0f} {robot_s / ts:10.0f} {robot_s / tp:10.0f} "
+                  f"{ts / tb:13.2f}", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

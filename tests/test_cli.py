@@ -218,7 +218,8 @@ def test_every_subcommand_help_has_a_description_and_an_example(command, capsys)
 
 def test_run_prints_its_warnings_at_the_end_and_records_provenance(tmp_path, capsys):
     out = tmp_path / "a50"
-    assert main(["run", "adaptive-delta50", "--set", "duration=5", "--out", str(out), "--no-plots"]) == 0
+    assert main(["run", "adaptive-delta50", "--set", "duration=5", "--set", "solver.backend='python'",
+                 "--out", str(out), "--no-plots"]) == 0
     captured = capsys.readouterr()
     assert "ok with 1 warning" in captured.out
     assert captured.err.strip().splitlines()[-1].startswith("uwsnake: warning: joint offset near saturation")
@@ -235,7 +236,8 @@ def test_run_prints_its_warnings_at_the_end_and_records_provenance(tmp_path, cap
 
 def test_ilos_run_explains_a_failed_theorem_check(tmp_path, capsys):
     out = tmp_path / "ilos"
-    assert main(["run", "ilos-straight-line", "--set", "duration=1", "--out", str(out), "--no-plots"]) == 0
+    assert main(["run", "ilos-straight-line", "--set", "duration=1", "--set", "solver.backend='python'",
+                 "--out", str(out), "--no-plots"]) == 0
     err = capsys.readouterr().err
     assert "do not satisfy Theorem 3.1" in err and "sufficient, not necessary" in err
     s = json.loads((out / "summary.json").read_text())

@@ -233,9 +233,15 @@ def test_heading_rate_is_a_wrapped_difference_and_outputs_follow_the_definitions
     assert y["v_rel"] == pytest.approx([-0.02, -0.03], abs=1e-15)                     # R_θNᵀ(ṗ − v_c)
     assert y["guidance_position"] == pytest.approx([1.0, 2.1], abs=1e-15)             # (3.2)
     assert y["position"].tolist() == [1.0, 2.0] and y["theta_head"] == np.pi / 2
-    fwd = SampledSensors(m, speed="v_t_rel", current=(0.01, 0.005)).outputs(0.0, None, u, z)
+    def held(b):                                 # the same measurements in another block's (longer) state
+        zb = np.zeros(len(b.discrete_state_names))
+        zb[:10] = z[:10]
+        return zb
+    fwd_s = SampledSensors(m, speed="v_t_rel", current=(0.01, 0.005))
+    fwd = fwd_s.outputs(0.0, None, u, held(fwd_s))
     assert fwd["speed_forward_rel"] == pytest.approx(-0.02, abs=1e-15)               # [cos θ, sin θ]·(ṗ − v_c)
-    head = SampledSensors(m, head_frame_speed=True, current=(0.01, 0.005)).outputs(0.0, None, u, z)
+    head_s = SampledSensors(m, head_frame_speed=True, current=(0.01, 0.005))
+    head = head_s.outputs(0.0, None, u, held(head_s))
     assert head["v_rel"] == pytest.approx([np.sqrt(0.0013), 0.0], abs=1e-15)          # (4.16)/(4.17)
     # the raw kernel writes the outputs concatenated in output_names order
     y = np.empty(10)

@@ -94,7 +94,8 @@ def test_report_command_rebuilds_from_summary_and_pngs(tmp_path, capsys):
 @pytest.fixture(scope="module")
 def run_dir(tmp_path_factory):
     out = tmp_path_factory.mktemp("report-run") / "adaptive"
-    assert main(["run", "adaptive-delta50", "--set", "duration=5", "--out", str(out)]) == 0
+    assert main(["run", "adaptive-delta50", "--set", "duration=5", "--set", "solver.backend='python'",
+                 "--out", str(out)]) == 0
     return out
 
 

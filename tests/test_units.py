@@ -25,9 +25,13 @@ FIGURE_SCENARIOS = ["showcase", "case2-control-oriented-eel-like", "ilos-straigh
 
 _UNIT = re.compile(r"\[([^\]]+)\]")
 
+#: block by block: the same signals as the fused loop (checked below), without compiling a fused
+#: module per stack, which would make these short runs cost minutes
+PYTHON = "solver.backend='python'"
 
-def _run(name: str, duration: float):
-    _, data = load_scenario_data(name, [f"duration={duration}"])
+
+def _run(name: str, duration: float, *, backend: str = PYTHON):
+    _, data = load_scenario_data(name, [f"duration={duration}", backend])
     return simulate_scenario(RunScenario.from_dict(data, name=name))
 
 
@@ -41,10 +45,11 @@ def test_every_logged_signal_of_every_builtin_has_a_unit(name):
     assert set(res.units) >= set(res.signals)
 
 
-def test_guided_runs_log_orientation_in_radians():
-    res = _run("ilos-straight-line", 0.3).result
+def test_guided_runs_log_orientation_in_radians_with_either_backend():
+    res = _run("ilos-straight-line", 0.3, backend="solver.backend='auto'").result
     assert res.units["theta"] == "rad" and res.units["theta_head"] == "rad"
     assert res.units["theta_ref"] == "rad" and res.units["phi0"] == "m"     # control-oriented joints
+    assert res.units == _run("ilos-straight-line", 0.3).result.units
 
 
 def test_signal_unit_lookup_rules():
@@ -71,7 +76,7 @@ def test_metric_units():
 def _figures(name: str):
     out = _run(name, 2.0)
     res = out.result
-    sc = RunScenario.from_dict(load_scenario_data(name, ["duration=2.0"])[1], name=name)
+    sc = RunScenario.from_dict(load_scenario_data(name, ["duration=2.0", PYTHON])[1], name=name)
     figs = [("overview.png", plotting.overview_figure(res))]
     if sc.stack_entry.figures is not None:
         figs += list(sc.stack_entry.figures(sc, res, out.metrics))
@@ -107,16 +112,16 @@ def test_guided_overview_draws_orientation_in_degrees():
 def test_hardware_comparison_draws_both_runs_in_degrees(tmp_path):
     """The bug of issue 12: the ideal run's orientation was drawn in radians on a degree axis."""
     from uwsnake.compare import compare_hardware
-    _, data = load_scenario_data("obstacle-experiment-left", ["duration=2.0"])
+    _, data = load_scenario_data("obstacle-experiment-left", ["duration=2.0", PYTHON])
     status, table = compare_hardware(data, "obstacle-experiment-left", tmp_path)
     assert status == 0
-    from uwsnake.io import jsonable  # noqa: F401  (the table is JSON-ready)
     assert all(row["unit"] and "or" not in row["unit"] for row in table.values())
     assert table["joint_error_rms"]["unit"] == "deg"
     assert "[deg]" in (tmp_path / "comparison.md").read_text()
     runs = {}
     for label in ("ideal", "hardware"):
-        _, d = load_scenario_data("obstacle-experiment-left", ["duration=2.0", f"hardware.enabled={str(label == 'hardware').lower()}"])
+        _, d = load_scenario_data("obstacle-experiment-left",
+                                  ["duration=2.0", PYTHON, f"hardware.enabled={str(label == 'hardware').lower()}"])
         runs[label] = simulate_scenario(RunScenario.from_dict(d, name=label)).result
     fig = plotting.comparison_figure(runs)
     _assert_axes_have_units(fig, "comparison.png")

@@ -195,17 +195,21 @@ class KernelBlock(AbstractBlock):
                 i += 1
         return out
 
-    @staticmethod
-    def _arr(v, n: int) -> np.ndarray:
+    def _arr(self, v, n: int, what: str = "x") -> np.ndarray:
+        """``v`` as a flat float64 array of length ``n`` (zeros when None). The compiled kernels do
+        not check bounds, so a wrong length is refused here."""
         if v is None:
             return np.zeros(n)
-        return np.ascontiguousarray(np.asarray(v, dtype=np.float64).ravel())
+        a = np.ascontiguousarray(np.asarray(v, dtype=np.float64).ravel())
+        if a.size != n:
+            raise ValueError(f"block {self.name!r}: {what} has {a.size} values, must have {n}")
+        return a
 
     def _zarr(self, z) -> np.ndarray:
         """The discrete state as a flat array (the initial one when ``z`` is None)."""
         if z is None:
-            return self._arr(self.initial_discrete_state(), len(self.discrete_state_names))
-        return self._arr(z, len(self.discrete_state_names))
+            return self._arr(self.initial_discrete_state(), len(self.discrete_state_names), "z")
+        return self._arr(z, len(self.discrete_state_names), "z")
 
     def unfusable_reason(self) -> str | None:
         """Why this block cannot be compiled into a fused loop (``None``: it can)."""

@@ -17,6 +17,8 @@ from dataclasses import dataclass
 from typing import Sequence
 
 import numpy as np
+
+from ..sim.kernel import njit
 from scipy.optimize import minimize_scalar
 
 from ..models.chain import chain_matrices
@@ -55,9 +57,36 @@ def k_delta(profile: Sequence[float], phase_shift: float) -> float:
     return float(val) if val.ndim == 0 else val
 
 
+@njit
+def averaged_matrices_k(c_t, c_n, c_p, lambda_1, lambda_2, m, n, offset, b0, vt, vn, A, B):  # pragma: no cover
+    """(2.56) into ``A`` (3×3) and ``B`` (3): ``b0 = c_p/(2Nm) α² ω k_δ`` is the propulsion term,
+    ``(vt, vn)`` the current in the body frame, ``B = [b0, 0, 0] − A [vt, vn, 0]``."""
+    k = 2.0 * c_p * (n - 1) / (n * m) * offset
+    A[0, 0] = -c_t / m
+    A[0, 1] = k
+    A[0, 2] = 0.0
+    A[1, 0] = k
+    A[1, 1] = -c_n / m
+    A[1, 2] = 0.0
+    A[2, 0] = lambda_2 * offset
+    A[2, 1] = 0.0
+    A[2, 2] = -lambda_1
+    for i in range(3):
+        B[i] = -(A[i, 0] * vt + A[i, 1] * vn)
+    B[0] += b0
+
+
+def propulsion_term(params: RobotParameters, *, amplitude: float, frequency: float, profile: Sequence[float],
+                    phase_shift: float) -> float:
+    """``c_p/(2Nm) α² ω k_δ``: the first entry of ℬ(φ0) of (2.56) without current, m/s²."""
+    p = params
+    return p.c_p / (2.0 * p.n_links * p.link_mass) * amplitude ** 2 * frequency * k_delta(profile, phase_shift)
+
+
 def averaged_matrices(params: RobotParameters, offset: float, *, amplitude: float, frequency: float,
                       profile: Sequence[float], phase_shift: float, current_body: Sequence[float] = (0.0, 0.0)):
-    """𝒜(φ0) and ℬ(φ0) of (2.56), so that ``v̇_av = 𝒜 v_av + ℬ`` (2.57), ``v = [v_t, v_n, v_θ]``.
+    """𝒜(φ0) and ℬ(φ0) of (2.56), so that ``v̇_av = 𝒜 v_av + ℬ`` (2.57), ``v = [v_t, v_n, v_θ]``
+    (the compiled :func:`averaged_matrices_k`).
 
     Parameters
     ----------
@@ -71,15 +100,11 @@ def averaged_matrices(params: RobotParameters, offset: float, *, amplitude: floa
         The current in the body frame, m/s.
     """
     p = params
-    n, m = p.n_links, p.link_mass
-    k = 2.0 * p.c_p * (n - 1) / (n * m) * offset
-    A = np.array([[-p.c_t / m, k, 0.0],
-                  [k, -p.c_n / m, 0.0],
-                  [p.lambda_2 * offset, 0.0, -p.lambda_1]])
-    kaw = amplitude ** 2 * frequency
-    B = np.array([p.c_p / (2.0 * n * m) * kaw * k_delta(profile, phase_shift), 0.0, 0.0])
+    A, B = np.empty((3, 3)), np.empty(3)
+    b0 = propulsion_term(p, amplitude=amplitude, frequency=frequency, profile=profile, phase_shift=phase_shift)
     vt, vn = current_body
-    B = B - A @ np.array([vt, vn, 0.0])
+    averaged_matrices_k(p.c_t, p.c_n, p.c_p, p.lambda_1, p.lambda_2, p.link_mass, float(p.n_links), float(offset),
+                        b0, float(vt), float(vn), A, B)
     return A, B
 
 

@@ -237,6 +237,33 @@ def _f(t, bm, y, z, p, ext, s, g, out):
 
 
 @njit
+def _initial_step(t, bm, y, f, z, p, ext, s, g, ytmp, f1, scale, rtol, atol, interval, max_step, error_order):
+    """SciPy's select_initial_step (Hairer et al., Sect. II.4) for an error estimator of order
+    error_order (4 for Dormand-Prince, 1 for BDF), f = f(t, y); one more evaluation (into f1)."""
+    n = y.shape[0]
+    for i in range(n):
+        scale[i] = atol + abs(y[i]) * rtol
+    d0 = _rms(y, scale)
+    d1 = _rms(f, scale)
+    if d0 < 1e-5 or d1 < 1e-5:
+        h0 = 1e-6
+    else:
+        h0 = 0.01 * d0 / d1
+    h0 = _pymin(h0, interval)
+    for i in range(n):
+        ytmp[i] = y[i] + h0 * f[i]
+    _f(t + h0, bm, ytmp, z, p, ext, s, g, f1)
+    for i in range(n):
+        ytmp[i] = f1[i] - f[i]
+    d2 = _rms(ytmp, scale) / h0
+    if d1 <= 1e-15 and d2 <= 1e-15:
+        h1 = max(1e-6, h0 * 1e-3)
+    else:
+        h1 = (0.01 / _pymax(d1, d2)) ** (1.0 / (error_order + 1))
+    return _pymin(_pymin(_pymin(100.0 * h0, h1), interval), max_step)
+
+
+@njit
 def _segment_start(seg, a, b, y, z, p, ext, s, g, seg_due, due_table, t_grid, Z, filled, info):
     """The discrete updates due at the start a of segment seg (Z[0] refreshed on the first); for a
     loop without continuous states also the grid rows up to b. Returns the number of filled rows."""
@@ -283,7 +310,6 @@ def integrate(x0, z, p, ext, seg_t, seg_due, due_table, t_grid, X, Z, rtol, atol
     f = np.empty(n)
     ytmp = np.empty(n)
     scale = np.empty(n)
-    err = np.empty(n)
     Q = np.empty((n, 4))
     n_rhs = 0
     filled = 1
@@ -304,28 +330,8 @@ def integrate(x0, z, p, ext, seg_t, seg_due, due_table, t_grid, X, Z, rtol, atol
         n_rhs += 1
         if not _finite(f):
             return _stop(info, filled, t, n_rhs, 3)
-        interval = abs(b - a)
-        for i in range(n):
-            scale[i] = atol + abs(y[i]) * rtol
-        d0 = _rms(y, scale)
-        d1 = _rms(f, scale)
-        if d0 < 1e-5 or d1 < 1e-5:
-            h0 = 1e-6
-        else:
-            h0 = 0.01 * d0 / d1
-        h0 = _pymin(h0, interval)
-        for i in range(n):
-            ytmp[i] = y[i] + h0 * f[i]
-        _f(t + h0, bm, ytmp, z, p, ext, s, g, y_new)
+        h_abs = _initial_step(t, bm, y, f, z, p, ext, s, g, ytmp, y_new, scale, rtol, atol, abs(b - a), max_step, 4)
         n_rhs += 1
-        for i in range(n):
-            err[i] = y_new[i] - f[i]
-        d2 = _rms(err, scale) / h0
-        if d1 <= 1e-15 and d2 <= 1e-15:
-            h1 = max(1e-6, h0 * 1e-3)
-        else:
-            h1 = (0.01 / _pymax(d1, d2)) ** (1.0 / 5.0)
-        h_abs = _pymin(_pymin(_pymin(100.0 * h0, h1), interval), max_step)
         if not math.isfinite(h_abs):
             return _stop(info, filled, t, n_rhs, 3)
         while t != b:

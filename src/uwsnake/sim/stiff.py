@@ -3,7 +3,7 @@
 Stiff loops (PD joint laws, position servos: joint modes near −4500 1/s) need an implicit method.
 Feeding SciPy's LSODA or BDF with the fused compiled right-hand side hands control back to Python
 at every step and at every sample instant; :data:`BDF_INTEGRATOR` is Python source that, appended
-to a fused module (after :mod:`uwsnake.sim.fuse`'s ``_INTEGRATOR``, whose helpers ``_f``, ``_stop``, ``_segment_start``,
+to a fused module (after :mod:`uwsnake.sim.fuse`'s ``_INTEGRATOR``, whose helpers ``_f``, ``_stop``, ``_segment_start``, ``_initial_step``,
 ``_finite`` and ``_rms`` it uses, together with the module's ``update``, ``NS`` and ``NG``),
 defines
 
@@ -339,27 +339,8 @@ def integrate_bdf(x0, z, p, ext, seg_t, seg_due, due_table, t_grid, X, Z, rtol, 
         if not _finite(f):
             return _stop(info, filled, t, n_rhs, 3)
         interval = abs(b - a)
-        for i in range(n):
-            scale[i] = atol + abs(y[i]) * rtol
-        d0 = _rms(y, scale)
-        d1 = _rms(f, scale)
-        if d0 < 1e-5 or d1 < 1e-5:
-            h0 = 1e-6
-        else:
-            h0 = 0.01 * d0 / d1
-        h0 = min(h0, interval)
-        for i in range(n):
-            ytmp[i] = y[i] + h0 * f[i]
-        _f(t + h0, bm, ytmp, z, p, ext, s, g, fk)
+        h_abs = _initial_step(t, bm, y, f, z, p, ext, s, g, ytmp, fk, scale, rtol, atol, interval, max_step, 1)
         n_rhs += 1
-        for i in range(n):
-            dy[i] = fk[i] - f[i]
-        d2 = _rms(dy, scale) / h0
-        if d1 <= 1e-15 and d2 <= 1e-15:
-            h1 = max(1e-6, h0 * 1e-3)
-        else:
-            h1 = (0.01 / max(d1, d2)) ** 0.5
-        h_abs = min(min(min(100.0 * h0, h1), interval), max_step)
         if not math.isfinite(h_abs):
             return _stop(info, filled, t, n_rhs, 3)
         if not (KEEP_JACOBIAN and have_jac):

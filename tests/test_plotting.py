@@ -292,3 +292,19 @@ def test_animation_writes_a_gif(tmp_path):
                  "--no-plots", "--animate", "--out", str(out)]) == 0
     data = (out / "animation.gif").read_bytes()
     assert data[:6] in (b"GIF89a", b"GIF87a") and len(data) > 1000
+
+
+def test_long_lines_are_drawn_from_a_subset_that_keeps_both_ends(tmp_path):
+    from matplotlib.figure import Figure
+
+    from uwsnake.plotting import MAX_LINE_POINTS, save_figure
+    fig = Figure()
+    ax = fig.add_subplot()
+    t = np.linspace(0.0, 200.0, 20_001)
+    (line,) = ax.plot(t, np.sin(t))
+    (short,) = ax.plot([0.0, 1.0, 2.0], [1.0, 2.0, 3.0])
+    save_figure(fig, tmp_path / "f.png")
+    x, y = line.get_xdata(), line.get_ydata()
+    assert len(x) <= MAX_LINE_POINTS + 1 and x[0] == 0.0 and x[-1] == 200.0
+    np.testing.assert_array_equal(y, np.sin(x))                 # drawn points are samples of the data
+    assert list(short.get_xdata()) == [0.0, 1.0, 2.0]

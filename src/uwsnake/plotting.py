@@ -459,8 +459,28 @@ def save_figure(fig: Figure, path) -> Path:
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
+    _thin_lines(fig)
     fig.savefig(path, dpi=120, format="png")
     return path
+
+
+#: Lines with more points than this are drawn from every k-th sample (k = ceil(n / MAX_LINE_POINTS)).
+MAX_LINE_POINTS = 4000
+
+
+def _thin_lines(fig: Figure) -> None:
+    """Draw long time series from every k-th sample (and the last): at 120 dpi a panel is well under
+    1000 pixels wide, so a 20,000-sample line looks the same from 4,000 of them and renders several
+    times faster. Only what is drawn changes; the data in the files are untouched."""
+    for ax in fig.axes:
+        for line in ax.get_lines():
+            x, y = line.get_xdata(orig=True), line.get_ydata(orig=True)
+            n = len(x)
+            if n <= MAX_LINE_POINTS or np.ndim(x) != 1 or len(y) != n:
+                continue
+            k = -(-n // MAX_LINE_POINTS)
+            idx = np.r_[np.arange(0, n, k), n - 1] if (n - 1) % k else np.arange(0, n, k)
+            line.set_data(np.asarray(x)[idx], np.asarray(y)[idx])
 
 
 _AXIS_LABELS = {"amplitude": ("amplitude α [cm]", 100.0), "max_link_angle_deg": ("θ_max [deg]", 1.0),

@@ -13,7 +13,7 @@ import copy
 
 import pytest
 
-from uwsnake.registry import (CURRENTS, JOINT_CONTROLLERS, OBSERVERS, PATHS, SENSORS, component,
+from uwsnake.registry import (CURRENTS, JOINT_CONTROLLERS, OBSERVERS, OFFSET_FILTERS, PATHS, SENSORS, component,
                               component_kinds, register_component)
 from uwsnake.scenarios import ScenarioError, load_scenario_data
 from uwsnake.scenarios.run import RunScenario, build_loop
@@ -132,6 +132,51 @@ def test_every_current_kind_is_reachable(kind):
         assert field.packed()[0] == CURRENTS[kind].code
 
 
+@pytest.mark.parametrize("base", ["ilos-complex-lateral", "ilos-straight-line"])
+@pytest.mark.parametrize("kind", component_kinds(OFFSET_FILTERS))
+def test_every_offset_filter_kind_is_reachable_on_either_model(base, kind):
+    """``control.offset_filter.kind`` picks the entry of OFFSET_FILTERS; its parameter dataclass
+    reads the table (with the model's defaults) and its block shapes φ0 in the built loop."""
+    d = _data(base)
+    d["control"]["offset_filter"] = {"kind": kind}
+    sc = _load(d)
+    entry = OFFSET_FILTERS[kind]
+    assert sc.control.offset_filter == kind and type(sc.control.offset) is entry.parameters
+    block = entry.build(sc.control.offset)
+    assert type(block) in _block_types(sc) and block.name == "offset_filter"
+    assert sc.control.config()["offset_filter"] == kind
+
+
+def test_orientation_control_is_a_parameter_dataclass_with_the_model_defaults():
+    """[control] kind = "model_based_orientation" goes through read_parameters: robot and model
+    defaults fill the fields not given, the low-pass limit is an angle on the complex model and a
+    length on the control-oriented one, and every bad key is one line naming it."""
+    from uwsnake.scenarios.guidance import OrientationControlSpec, epsilon_3_3
+    cx = _load(_data("ilos-complex-lateral"))
+    co = _load(_data("ilos-straight-line"))
+    assert isinstance(cx.control, OrientationControlSpec) and isinstance(co.control, OrientationControlSpec)
+    assert cx.control.epsilon == 0.0 and co.control.epsilon == pytest.approx(epsilon_3_3(co.robot))
+    assert co.control.lambda_1 == co.robot.lambda_1 and co.control.lambda_2 == co.robot.lambda_2
+    assert (cx.control.speed_measurement, co.control.speed_measurement) == ("relative_speed", "v_t_rel")
+    d = _data("ilos-complex-lateral")
+    d["control"]["offset_filter"] = {"kind": "low_pass", "limit_deg": 10.0}
+    assert _load(d).control.offset_limit == pytest.approx(0.17453292519943295)
+    for base, edit, pattern in [
+        ("ilos-complex-lateral", {"k_thet": 1.0}, r"^control\.k_thet: unknown key.*did you mean 'control\.k_theta'"),
+        ("ilos-complex-lateral", {"k_theta": 0.0}, r"^control\.k_theta = 0(\.0)?: must be a finite number > 0"),
+        ("ilos-complex-lateral", {"offset_filter": {"kind": "reference", "cutoff_hz": 1.0}},
+         r"^control\.offset_filter\.cutoff_hz: unknown key"),
+        ("ilos-straight-line", {"offset_filter": {"kind": "low_pass", "limit_deg": 5.0}},
+         r"^control\.offset_filter\.limit_deg: the control-oriented model's offset is a length"),
+        ("ilos-complex-lateral", {"reference_filter": {"zeta": -1.0}}, r"^control\.reference_filter\.zeta = -1"),
+    ]:
+        d = _data(base)
+        d["control"].update(edit)
+        with pytest.raises(ScenarioError, match=pattern) as err:
+            _load(d)
+        assert "\n" not in str(err.value)
+
+
 # ---------------------------------------------------------------------------------------------
 # unknown kinds: one line naming the key and every registered kind
 
@@ -153,6 +198,7 @@ def _set(path, value):
     ("ilos-experiment-lateral", ("hardware", "speed"), SENSORS, "hardware_speed"),
     ("vhc-circle", ("observer", "kind"), OBSERVERS, ""),
     ("vhc-circle", ("current", "kind"), CURRENTS, ""),
+    ("ilos-complex-lateral", ("control", "offset_filter", "kind"), OFFSET_FILTERS, ""),
 ])
 def test_unknown_kind_names_the_allowed_ones(base, path, registry, role):
     d = _set(path, "no_such_kind")(_data(base))

@@ -40,7 +40,7 @@ __all__ = ["Registry", "StackEntry", "StackSpecs", "StackContext", "ModelEntry",
            "select_stack", "load_components", "GuidanceLawEntry", "LayerEntry", "GUIDANCE_LAWS", "LAYERS",
            "register_guidance_law", "register_layer", "layer_kinds", "layer", "Param", "param", "AbstractParameters", "read_parameters",
            "parameter_table", "ComponentEntry", "JOINT_CONTROLLERS", "PATHS", "SENSORS", "OBSERVERS", "CURRENTS",
-           "register_component", "component_kinds", "component", "choose_component"]
+           "OFFSET_FILTERS", "register_component", "component_kinds", "component", "choose_component"]
 
 #: Modules whose import registers the built-in components (imported on the first look-up).
 BUILTIN_MODULES: tuple[str, ...] = (
@@ -51,7 +51,7 @@ BUILTIN_MODULES: tuple[str, ...] = (
     "uwsnake.scenarios.compose",         # composed: guidance laws x heading/speed layers (GUIDANCE_LAWS, LAYERS)
     "uwsnake.currents",                  # current fields (CURRENTS)
     "uwsnake.guidance.implicit",         # path kinds of Chapter 4 (PATHS)
-    "uwsnake.scenarios.components",      # joint controllers, sensors, observers
+    "uwsnake.scenarios.components",      # joint controllers, sensors, observers, offset filters
 )
 
 #: Entry-point group through which installed packages register components.
@@ -796,6 +796,9 @@ SENSORS = Registry("sensor")
 OBSERVERS = Registry("observer")
 #: ``current.kind``: current fields, ``build`` is the class and ``read(tab)`` its reader.
 CURRENTS = Registry("current")
+#: ``offset_filter.kind`` of the Chapter 3 orientation controller: how φ0 of (3.11) is shaped,
+#: ``parameters`` its dataclass, ``build(spec) -> block``.
+OFFSET_FILTERS = Registry("offset filter")
 
 
 def register_component(registry: Registry, entry: ComponentEntry | None = None, *, replace: bool = False,

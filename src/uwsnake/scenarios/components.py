@@ -12,6 +12,11 @@ Each kind is one :func:`~uwsnake.registry.register_component` call (docs/registr
   publishes ``current_estimate``. ``current_observer`` is (4.10)–(4.11); ``known_current`` feeds
   the true current instead (the experiments of Section 4.4.5; ``observer.enabled = false`` is the
   same choice).
+* :data:`~uwsnake.registry.OFFSET_FILTERS` (``control.offset_filter.kind`` of the orientation
+  controller (3.11)): ``parameters`` is the kind's dataclass (read by :func:`read_offset_filter`),
+  ``build(spec)`` the block from ``phi0_cmd`` to ``phi0, dphi0, ddphi0``. ``reference`` is the
+  third-order filter (3.13) (Section 3.5), ``low_pass`` the saturated first-order low-pass of
+  Section 3.6.2.
 
 The sensor kinds register next to their kernels (:mod:`uwsnake.sensors`, :mod:`uwsnake.hardware`),
 the path kinds in :mod:`uwsnake.guidance.implicit`, the current fields in :mod:`uwsnake.currents`;
@@ -20,15 +25,19 @@ importing this module imports those.
 
 from __future__ import annotations
 
+import math
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from .. import hardware as _hardware  # noqa: F401  (registers the sampled-sensor kinds)
 from .. import sensors as _sensors  # noqa: F401  (registers the speed-measurement kinds)
-from ..registry import JOINT_CONTROLLERS, OBSERVERS, register_component
+from ..registry import (JOINT_CONTROLLERS, OBSERVERS, OFFSET_FILTERS, AbstractParameters, choose_component, param,
+                        read_parameters, register_component)
 
-__all__ = ["joint_controller", "observer_block"]
+__all__ = ["joint_controller", "observer_block", "ReferenceOffsetFilterSpec", "LowPassOffsetFilterSpec",
+           "read_offset_filter", "offset_filter_block"]
 
 
 def joint_controller(sc, model) -> Any:
@@ -84,3 +93,80 @@ register_component(OBSERVERS, kind="current_observer", build=_current_observer,
                    description="the current observer (4.10)-(4.11)")
 register_component(OBSERVERS, kind="known_current", build=_known_current,
                    description="the known current instead of an estimate (Section 4.4.5)")
+
+
+# ----------------------------------------------------------------- offset filters of (3.11)
+
+#: The offset filter's block publishes these (read by the gait (3.7)).
+OFFSET_OUTPUTS = ("phi0", "dphi0", "ddphi0")
+
+
+@dataclass(frozen=True, kw_only=True)
+class ReferenceOffsetFilterSpec(AbstractParameters):
+    """``offset_filter = { kind = "reference" }``: the third-order reference filter (3.13) on φ0
+    (Section 3.5), which also gives φ̇0 and φ̈0 for the gait (3.7)."""
+
+    kind = "reference"
+
+    omega: float = param(math.pi / 2, unit="rad/s", gt=0, doc="natural frequency of the filter (3.13)")
+    zeta: float = param(1.0, gt=0, doc="damping ratio of the filter (3.13)")
+
+
+def _offset_limit(tab, key: str, default: float, revolute: bool) -> float:
+    """``limit``: an angle (rad, or ``limit_deg``) on a model with revolute joints (the complex
+    model), a length (m) on the control-oriented one, whose offset φ0 is a prismatic joint
+    coordinate."""
+    if revolute:
+        return tab.angle(key, default, gt=0)
+    if tab.has(f"{key}_deg"):
+        from .reader import ScenarioError
+        raise ScenarioError(f"{tab.key(key + '_deg')}: the control-oriented model's offset is a length; "
+                            f"give {tab.key(key)} in metres")
+    return tab.number(key, default, gt=0)
+
+
+@dataclass(frozen=True, kw_only=True)
+class LowPassOffsetFilterSpec(AbstractParameters):
+    """``offset_filter = { kind = "low_pass" }``: φ0 saturated at ±``limit`` and low-pass filtered
+    at ``cutoff_hz`` (Section 3.6.2, the complex model); φ̇0 = φ̈0 = 0 enter the gait."""
+
+    kind = "low_pass"
+
+    limit: float = param(math.inf, gt=0, doc="saturation of φ0: rad (or limit_deg) on the complex model, where "
+                                             "the default is 20°; m on the control-oriented model (default: none)")
+    cutoff_hz: float = param(1.25, unit="Hz", gt=0, doc="cut-off frequency of the low-pass")
+
+
+
+def read_offset_filter(tab, *, revolute: bool) -> Any:
+    """The ``offset_filter`` table: its ``kind`` (:data:`~uwsnake.registry.OFFSET_FILTERS`; default
+    ``low_pass`` on a revolute-joint model, ``reference`` otherwise) and that kind's parameters."""
+    entry = choose_component(OFFSET_FILTERS, tab, "kind", "low_pass" if revolute else "reference")
+    given = {}
+    if entry.parameters is LowPassOffsetFilterSpec:      # the unit of the limit is the model's joint unit
+        given["limit"] = _offset_limit(tab, "limit", math.radians(20.0) if revolute else math.inf, revolute)
+    return read_parameters(entry.parameters, tab, **given)
+
+
+def offset_filter_block(spec) -> Any:
+    """The block of an offset-filter spec (``phi0_cmd`` in; ``phi0``, ``dphi0``, ``ddphi0`` out)."""
+    return OFFSET_FILTERS[spec.kind].build(spec)
+
+
+def _reference_offset_filter(spec: ReferenceOffsetFilterSpec) -> Any:
+    from ..control.filters import ThirdOrderReferenceFilter
+    return ThirdOrderReferenceFilter("offset_filter", input="phi0_cmd", outputs=OFFSET_OUTPUTS, omega=spec.omega,
+                                     zeta=spec.zeta)
+
+
+def _low_pass_offset_filter(spec: LowPassOffsetFilterSpec) -> Any:
+    from ..control.filters import SaturatedLowPass
+    return SaturatedLowPass("offset_filter", input="phi0_cmd", outputs=OFFSET_OUTPUTS, limit=spec.limit,
+                            cutoff_hz=spec.cutoff_hz)
+
+
+register_component(OFFSET_FILTERS, kind="reference", parameters=ReferenceOffsetFilterSpec,
+                   build=_reference_offset_filter,
+                   description="third-order reference filter (3.13) on the offset φ0 (Section 3.5)")
+register_component(OFFSET_FILTERS, kind="low_pass", parameters=LowPassOffsetFilterSpec, build=_low_pass_offset_filter,
+                   description="saturated first-order low-pass on the offset φ0 (Section 3.6.2)")

@@ -662,16 +662,8 @@ def compose_blocks(sc, model) -> list:
     # the heading layer and the offset it sets
     blocks += head.blocks(sc, model, cs.heading)
     if head.offset == "command":
-        h = cs.heading
-        outs = ("phi0", "dphi0", "ddphi0")
-        if h.offset_filter == "reference":
-            if math.isfinite(h.offset_limit):
-                raise ScenarioError("heading.offset_filter.limit: saturation is only available with kind = \"low_pass\"")
-            blocks.append(ThirdOrderReferenceFilter("offset_filter", input="phi0_cmd", outputs=outs,
-                                                    omega=h.offset_omega, zeta=h.offset_zeta))
-        else:
-            blocks.append(SaturatedLowPass("offset_filter", input="phi0_cmd", outputs=outs, limit=h.offset_limit,
-                                           cutoff_hz=h.offset_cutoff_hz))
+        from .components import offset_filter_block
+        blocks.append(offset_filter_block(cs.heading.offset))   # OFFSET_FILTERS: (3.13) or the saturated low-pass
     # the speed layer and the gait phase
     if speed.phase == "compensator" and cs.speed.measurement == "forward":
         blocks.append(ForwardSpeedMeasurement())          # read by the speed controller (connect)

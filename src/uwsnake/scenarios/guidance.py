@@ -97,31 +97,56 @@ class ILOSSpec(AbstractParameters):
         return self.path.angle
 
 
-@dataclass(frozen=True)
-class OrientationControlSpec:
-    """``[control]`` for the model-based orientation controller (3.11)."""
+def _speed_measurement_kind(tab: TableReader, key: str, default: Any = None) -> str:
+    """``speed_measurement``: a kind of :data:`~uwsnake.registry.SENSORS` of role ``speed_measurement``
+    (``None``: the model's default, filled in by :func:`read_orientation_control`)."""
+    if not tab.has(key):
+        tab.known.append(key)
+        return default
+    return choose_component(SENSORS, tab, key, role="speed_measurement").kind
 
-    k_theta: float
-    lambda_1: float
-    lambda_2: float
-    epsilon: float
-    speed_measurement: str
-    speed_scale: float
-    start_time: float
-    min_speed: float
-    reference_omega: float
-    reference_zeta: float
-    offset_filter: str
-    offset_omega: float
-    offset_zeta: float
-    offset_limit: float
-    offset_cutoff_hz: float
-    #: the clip of φ0 at (2.60) (m; inf: off), see read_orientation_control
+
+@dataclass(frozen=True, kw_only=True)
+class OrientationControlSpec(AbstractParameters):
+    """``[control] kind = "model_based_orientation"``: the orientation controller (3.11), its
+    reference filter (3.13) and its offset filter (:data:`~uwsnake.registry.OFFSET_FILTERS`).
+
+    The fields whose default is ``None`` take the model's and the robot's values
+    (:func:`read_orientation_control`): λ1, λ2 of the robot, ε = 0 on the complex model and (3.3)
+    on the control-oriented one, the speed measured as the relative speed (Section 3.6.2) or
+    v_t,rel. The nested tables ``reference_filter`` and ``offset_filter`` are read by their own
+    dataclasses; the flat ``reference_*`` / ``offset_*`` fields are their resolved values (as
+    ``summary.json`` lists them).
+    """
+
+    kind = "model_based_orientation"
+
+    k_theta: float = param(0.5, gt=0, doc="gain k_θ of (3.11)")
+    lambda_1: float | None = param(None, unit="1/s", ge=0, doc="λ1 of (3.11) (default: the robot's)")
+    lambda_2: float | None = param(None, unit="m/s", gt=0, doc="λ2 of (3.11) (default: the robot's)")
+    epsilon: float | None = param(None, unit="m", doc="the shifted point ε of (3.2) (default: 0 on the complex "
+                                                      "model, (3.3) on the control-oriented one)")
+    speed_measurement: str | None = param(None, read=_speed_measurement_kind,
+                                          doc="a SENSORS kind of role speed_measurement")
+    speed_scale: float = param(1.0, gt=0, doc="scale of the measured speed in (3.11) (100: cm/s, Table 3.1)")
+    start_time: float = param(2.0, unit="s", ge=0, doc="the controller starts here")
+    min_speed: float = param(0.005, unit="m/s", gt=0, doc="lower bound of the speed dividing (3.11)")
+    reference_omega: float = 2 * math.pi
+    reference_zeta: float = 1.0
+    offset_filter: str = "low_pass"
+    offset_omega: float = math.pi / 2
+    offset_zeta: float = 1.0
+    offset_limit: float = math.inf
+    offset_cutoff_hz: float = 1.25
+    #: the offset filter's own parameters (a dataclass of the OFFSET_FILTERS kind)
+    offset: Any = None
+    #: the clip of φ0 at (2.60) (m; inf: off): the key ``offset_saturation = true`` (the default on the
+    #: control-oriented model) gives OFFSET_SATURATION_FRACTION x (2.60) of the robot
     offset_saturation: float = math.inf
 
     def config(self) -> dict[str, Any]:
         return {"kind": "model_based_orientation", **{k: (None if isinstance(v, float) and math.isinf(v) else v)
-                                                      for k, v in self.__dict__.items()}}
+                                                      for k, v in self.__dict__.items() if k != "offset"}}
 
 
 def _read_straight_path(tab: TableReader) -> tuple[tuple[float, float], float]:
@@ -138,46 +163,40 @@ def read_guidance(tab: TableReader) -> ILOSSpec | None:
     return read_parameters(ILOSSpec, tab)
 
 
+@dataclass(frozen=True, kw_only=True)
+class ReferenceFilterSpec(AbstractParameters):
+    """``reference_filter``: the third-order filter (3.13) on θ_ref (its default ω is the model's)."""
+
+    omega: float | None = param(None, unit="rad/s", gt=0, doc="natural frequency of (3.13) (default: 2π rad/s on "
+                                                              "the complex model, π/2 on the control-oriented one)")
+    zeta: float = param(1.0, gt=0, doc="damping ratio of (3.13)")
+
+
 def read_orientation_control(tab: TableReader, model: str, robot: RobotParameters) -> OrientationControlSpec:
-    complex_ = model == "complex"
-    tab.choice("kind", ("model_based_orientation",), "model_based_orientation")
-    k_theta = tab.number("k_theta", 0.5, gt=0)
-    lambda_1 = tab.number("lambda_1", robot.lambda_1, ge=0)
-    lambda_2 = tab.number("lambda_2", robot.lambda_2, gt=0)
-    epsilon = tab.number("epsilon", 0.0 if complex_ else epsilon_3_3(robot))
-    speed = choose_component(SENSORS, tab, "speed_measurement", "relative_speed" if complex_ else "v_t_rel",
-                             role="speed_measurement").kind
-    speed_scale = tab.number("speed_scale", 1.0, gt=0)
-    start_time = tab.number("start_time", 2.0, ge=0)
-    min_speed = tab.number("min_speed", 0.005, gt=0)
-    ref = tab.table("reference_filter")
-    r_omega = ref.number("omega", 2 * math.pi if complex_ else math.pi / 2, gt=0)
-    r_zeta = ref.number("zeta", 1.0, gt=0)
-    ref.finish()
-    off = tab.table("offset_filter")
-    kind = off.choice("kind", ("reference", "low_pass"), "low_pass" if complex_ else "reference")
-    o_omega = off.number("omega", math.pi / 2, gt=0)
-    o_zeta = off.number("zeta", 1.0, gt=0)
-    if complex_:
-        limit = off.angle("limit", math.radians(20.0), gt=0)
-    else:
-        limit = off.number("limit", math.inf, gt=0)
-        if off.has("limit_deg"):
-            raise ScenarioError("control.offset_filter.limit_deg: the control-oriented model's offset is a length; "
-                                "give control.offset_filter.limit in metres")
-    cutoff = off.number("cutoff_hz", 1.25, gt=0)
-    off.finish()
-    saturate = tab.boolean("offset_saturation", not complex_)
-    if saturate and complex_:
+    """``[control] kind = "model_based_orientation"``: :class:`OrientationControlSpec` through
+    :func:`~uwsnake.registry.read_parameters`, with the model's and robot's defaults, the filter
+    tables and the offset filter kind from :data:`~uwsnake.registry.OFFSET_FILTERS`."""
+    from dataclasses import replace
+    from .components import read_offset_filter
+    revolute = MODELS[model].revolute
+    ref = read_parameters(ReferenceFilterSpec, tab.table("reference_filter"))
+    off = read_offset_filter(tab.table("offset_filter"), revolute=revolute)
+    flat = {"offset_filter": off.kind, "offset": off,
+            "offset_omega": getattr(off, "omega", math.pi / 2), "offset_zeta": getattr(off, "zeta", 1.0),
+            "offset_limit": getattr(off, "limit", math.inf), "offset_cutoff_hz": getattr(off, "cutoff_hz", 1.25)}
+    saturate = tab.boolean("offset_saturation", not revolute)
+    if saturate and revolute:
         raise ScenarioError("control.offset_saturation = true: the bound (2.60) is the control-oriented model's; "
                             "on the complex model limit the offset with control.offset_filter.limit_deg")
-    tab.finish()
-    return OrientationControlSpec(k_theta=k_theta, lambda_1=lambda_1, lambda_2=lambda_2, epsilon=epsilon,
-                                  speed_measurement=speed, speed_scale=speed_scale, start_time=start_time,
-                                  min_speed=min_speed, reference_omega=r_omega, reference_zeta=r_zeta,
-                                  offset_filter=kind, offset_omega=o_omega, offset_zeta=o_zeta, offset_limit=limit,
-                                  offset_cutoff_hz=cutoff,
-                                  offset_saturation=offset_saturation_limit(robot) if saturate else math.inf)
+    spec = read_parameters(OrientationControlSpec, tab, reference_omega=ref.omega or (2 * math.pi if revolute
+                                                                                     else math.pi / 2),
+                           reference_zeta=ref.zeta, **flat)
+    return replace(spec,
+                   lambda_1=robot.lambda_1 if spec.lambda_1 is None else spec.lambda_1,
+                   lambda_2=robot.lambda_2 if spec.lambda_2 is None else spec.lambda_2,
+                   epsilon=(0.0 if revolute else epsilon_3_3(robot)) if spec.epsilon is None else spec.epsilon,
+                   speed_measurement=spec.speed_measurement or ("relative_speed" if revolute else "v_t_rel"),
+                   offset_saturation=offset_saturation_limit(robot) if saturate else math.inf)
 
 
 #: φ0 is clipped at this fraction of the bound (2.60) (``control.offset_saturation``).
@@ -532,7 +551,7 @@ def orientation_guidance_blocks(sc, model, guidance_block) -> list:
     ``guidance_block`` reads ``guidance_position`` (the controlled point (3.2)) and writes
     ``theta_ref_cmd`` (rad) and ``cross_track_error`` (m).
     """
-    from ..control.filters import SaturatedLowPass, ThirdOrderReferenceFilter
+    from ..control.filters import ThirdOrderReferenceFilter
     from ..control.orientation import ModelBasedOrientationController
     from ..gaits import OffsetInputGait
     from ..sensors import IdealSensors
@@ -549,15 +568,8 @@ def orientation_guidance_blocks(sc, model, guidance_block) -> list:
                                         min_speed=cs.min_speed, speed_scale=cs.speed_scale,
                                         offset_limit=cs.offset_saturation),
     ]
-    outs = ("phi0", "dphi0", "ddphi0")
-    if cs.offset_filter == "reference":
-        shaper = ThirdOrderReferenceFilter("offset_filter", input="phi0_cmd", outputs=outs, omega=cs.offset_omega,
-                                           zeta=cs.offset_zeta)
-        if math.isfinite(cs.offset_limit):
-            raise ScenarioError("control.offset_filter.limit: saturation is only available with kind = \"low_pass\"")
-    else:
-        shaper = SaturatedLowPass("offset_filter", input="phi0_cmd", outputs=outs, limit=cs.offset_limit,
-                                  cutoff_hz=cs.offset_cutoff_hz)
+    from .components import offset_filter_block
+    shaper = offset_filter_block(cs.offset)          # OFFSET_FILTERS: (3.13) or the saturated low-pass
     gait = OffsetInputGait(g.amplitude, np.asarray(g.profile), g.frequency, g.phase_shift)
     return blocks + [shaper, gait, _joint_controller(sc, model)]
 

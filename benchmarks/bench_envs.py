@@ -1,6 +1,7 @@
-"""Environment steps per wall second: uwsnake/Swim-v0 (complex model, 0.1 s control period) alone
-and as a 64-robot vector env, beside Gymnasium's MuJoCo Swimmer-v5 measured in the same run
-(issue 14).
+"""Environment steps per wall second and per CPU second: every uwsnake environment (Swim-v0 with
+both action modes, PathFollowing-v0 with both action modes, ObstacleAvoidance-v0; complex model,
+0.1 s control period) alone and as a 64-robot vector env, beside Gymnasium's MuJoCo Swimmer-v5
+measured in the same run (issue 14).
 
 Targets (2-core machine): single env >= 5,000 steps/s, vector env with 64 robots >= 50,000 steps/s.
 Wall times on a shared machine are noisy; the ratios to Swimmer-v5 are measured side by side.
@@ -63,11 +64,15 @@ def main() -> None:
     import uwsnake.envs  # noqa: F401
     print(f"machine: {os.cpu_count()} cores, load average {os.getloadavg()[0]:.1f}")
     rows = []
-    for action in ("torque", "offsets"):
-        s = single("uwsnake/Swim-v0", args.steps, action=action)
-        v = vector("uwsnake/Swim-v0", args.robots, max(20, args.steps // args.robots), "vector_entry_point",
-                   action=action)
-        rows.append((f"uwsnake/Swim-v0 complex, action={action}, dt 0.1 s", s, v))
+    configs = [("uwsnake/Swim-v0", {"action": "torque"}), ("uwsnake/Swim-v0", {"action": "offsets"}),
+               ("uwsnake/PathFollowing-v0", {"action": "offset_frequency"}),
+               ("uwsnake/PathFollowing-v0", {"action": "heading_speed"}),
+               ("uwsnake/ObstacleAvoidance-v0", {"action": "offset_frequency"})]
+    for env_id, kw in configs:
+        s = single(env_id, args.steps, **kw)
+        v = vector(env_id, args.robots, max(20, args.steps // args.robots), "vector_entry_point", **kw)
+        rows.append((f"{env_id.removeprefix('uwsnake/')} complex, action={kw['action']}, dt 0.1 s", s, v))
+    n_ours = len(rows)
     try:
         import mujoco  # noqa: F401
         s = single("Swimmer-v5", args.steps)
@@ -78,15 +83,16 @@ def main() -> None:
         anchor = None
         print(f"MuJoCo Swimmer-v5 not measured: {type(exc).__name__}: {exc}")
     cores = os.cpu_count() or 1
-    print(f"{'environment':50s} {'single steps/s':>15s} {'(per CPU s)':>12s} {f'vector x{args.robots}':>12s} "
+    print(f"{'environment':52s} {'single steps/s':>15s} {'(per CPU s)':>12s} {f'vector x{args.robots}':>12s} "
           f"{'(per CPU s)':>12s}")
     for name, s, v in rows:
-        print(f"{name:50s} {s[0]:15,.0f} {s[1]:12,.0f} {v[0]:12,.0f} {v[1]:12,.0f}")
+        print(f"{name:52s} {s[0]:15,.0f} {s[1]:12,.0f} {v[0]:12,.0f} {v[1]:12,.0f}")
     print(f"(per CPU s: steps per CPU second of this process, i.e. what one idle core does; the vector env "
           f"runs one thread per core, so an idle {cores}-core machine does about {cores}x that)")
-    for name, s, v in rows[:2]:
-        line = (f"{name}: single {s[0]:,.0f}/s wall, {s[1]:,.0f}/CPU s ({'meets' if s[1] >= 5000 else 'misses'} "
-                f"5,000); vector {v[0]:,.0f}/s wall, ~{cores * v[1]:,.0f}/s on {cores} idle cores "
+    for name, s, v in rows[:n_ours]:
+        line = (f"{name}: single {s[0]:,.0f}/s wall ({'meets' if s[0] >= 5000 else 'misses'} 5,000), "
+                f"{s[1]:,.0f}/CPU s ({'meets' if s[1] >= 5000 else 'misses'} 5,000 per core); "
+                f"vector {v[0]:,.0f}/s wall, ~{cores * v[1]:,.0f}/s on {cores} idle cores "
                 f"({'meets' if cores * v[1] >= 50000 else 'misses'} 50,000)")
         if anchor is not None:
             line += f"; vs Swimmer-v5 in this run: single x{s[0] / anchor[1][0]:.2f}, vector x{v[0] / anchor[2][0]:.2f}"

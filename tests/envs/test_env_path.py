@@ -72,6 +72,33 @@ def test_ilos_converges_and_beats_random(pf):
     assert r_ilos.mean() > r_rand.mean()
 
 
+def test_vhc_converges_through_the_cascade_references():
+    """The Chapter 4 controller as a policy (action = "heading_speed"): the vector field
+    (4.13)-(4.15) with the current observer (4.10) sets θ_ref and v_ref every 0.1 s for the
+    environment's heading (4.5) and speed (4.6) control. In a 3 cm/s current, starting 0.8-1 m off
+    a line and a circle, it closes most of the distance within the 60 s episode (what is left is
+    the CM's sway with the gait and the approach's overshoot), and earns more than random references."""
+    env = gym.make("uwsnake/PathFollowing-v0", action="heading_speed", paths=["line", "circle"],
+                   line_offset=(0.8, 1.0), current_speed=(0.03, 0.03)).unwrapped
+    vhc = make_policy("vhc")
+    kinds, returns = set(), []
+    for seed in (0, 2):                        # a circle and a line
+        obs, info = env.reset(seed=seed)
+        vhc.reset(env, seed=seed)
+        kinds.add(info["path"]["kind"])
+        errors, total, done = [], 0.0, False
+        while not done:
+            obs, r, term, trunc, step_info = env.step(vhc(obs))
+            errors.append(abs(step_info["cross_track"]))
+            total += r
+            done = term or trunc
+        assert trunc and not term
+        assert max(errors[-100:]) < 0.3 * errors[0]
+        returns.append(total)
+    assert kinds == {"line", "circle"}
+    assert np.mean(returns) > evaluate(env, make_policy("random"), episodes=2, seed=0).mean()
+
+
 def test_collision_ends_the_episode():
     env = gym.make("uwsnake/ObstacleAvoidance-v0", line_offset=(0, 0), line_direction_deg=(0, 0),
                    n_obstacles=(1, 1), obstacle_distance=(1.2, 1.2), obstacle_lateral=(0, 0),
@@ -92,6 +119,9 @@ def test_policy_errors_are_one_line(pf):
         make_policy("ilos").reset(pf_circle)
     with pytest.raises(EnvConfigError, match="policy 'gait' is the thesis gait in uwsnake/Swim-v0"):
         make_policy("gait").reset(pf)
+    with pytest.raises(EnvConfigError, match="policy 'vhc' gives the heading and speed references .* "
+                                             "action = 'heading_speed'"):
+        make_policy("vhc").reset(pf)
     with pytest.raises(EnvConfigError, match="POLICY = 'pid'"):
         make_policy("pid")
     with pytest.raises(EnvConfigError, match="paths = 'line'"):

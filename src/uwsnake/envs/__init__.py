@@ -1,8 +1,11 @@
 """Gymnasium environments on the compiled uwsnake loops (issue 14; docs/envs.md).
 
 ``gymnasium.make("uwsnake/Swim-v0")``, ``"uwsnake/PathFollowing-v0"``,
-``"uwsnake/ObstacleAvoidance-v0"`` (registered when this package is imported; Gymnasium also
-finds them through the ``gymnasium.envs`` entry point). Every environment is a closed loop of the
+``"uwsnake/ObstacleAvoidance-v0"``, registered when this package is imported. In a fresh
+interpreter ``gymnasium.make("uwsnake.envs:uwsnake/Swim-v0")`` imports it first (Gymnasium's
+``module:id`` form). Gymnasium 1.0 removed the plugin system that read the ``gymnasium.envs``
+entry-point group (``load_plugin_envs``, Gymnasium 0.26–0.29), so no installed package can
+register ids without being imported (docs/envs.md). Every environment is a closed loop of the
 project's kernel blocks, fused into one compiled module and stepped one control period per call.
 """
 

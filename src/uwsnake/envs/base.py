@@ -131,8 +131,9 @@ class UWSnakeEnv(gym.Env):
     def _scenario(self, current=(0.0, 0.0), extra: Mapping[str, Any] | None = None) -> RunScenario:
         """The scenario of the options (the tables of a scenario file), validated by the reader."""
         o = self.opts
-        data: dict[str, Any] = {"model": o["model"], "duration": o["episode_steps"] * o["control_period"],
-                                "output_step": o["control_period"],
+        duration = o["episode_steps"] * o["control_period"]
+        # an environment logs nothing: one output point (no output-grid size limit on episode_steps)
+        data: dict[str, Any] = {"model": o["model"], "duration": duration, "output_step": duration,
                                 "robot": dict(o["robot"]), "gait": dict(o["gait"]),
                                 "joint_control": dict(o["joint_control"]), "solver": dict(o["solver"]),
                                 "current": {"velocity": [float(current[0]), float(current[1])]}}

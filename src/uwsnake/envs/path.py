@@ -7,10 +7,23 @@ references with a continuous phase λ (a frequency step does not make the refere
 the joint controller (2.46) and the robot model (2.18)/(2.33); the ideal sensors; optionally the
 current observer (4.10)–(4.11).
 
-The action ``[a_φ0, a_ω]`` in [−1, 1]² sets, at each control instant, ``φ0 = a_φ0 · max_offset``
-and ``ω = ω_min + (a_ω + 1)/2 · (ω_max − ω_min)``: it is written into the compensator states,
-which then hold it. The path and the obstacles only enter the observation and the reward, so
-a new path per episode changes nothing compiled.
+Two action modes (option ``action``):
+
+``"offset_frequency"`` (default)
+    ``[a_φ0, a_ω]`` in [−1, 1]² sets, at each control instant, ``φ0 = a_φ0 · max_offset`` and
+    ``ω = ω_min + (a_ω + 1)/2 · (ω_max − ω_min)``: it is written into the compensator states,
+    which then hold it.
+``"heading_speed"``
+    the references of the Chapter 4 cascade: ``[a_θ, a_v]`` sets the head's heading reference
+    ``θ_ref = γ(p_k) + π a_θ`` (γ(p_k) the direction of the path's tangent (4.7) at the CM at the
+    control instant) and the speed reference ``v_ref = v_min + (a_v + 1)/2 · (v_max − v_min)``
+    (``speed_range``), held over the period (θ̇_ref = 0). The heading controller (4.5) and the
+    speed controller (4.6) (gains ``vhc_control``, Table 4.1 by default) drive the
+    compensators (4.2) continuously, inside the compiled loop, as in the thesis's simulations;
+    the offset φ0 is saturated at ``max_offset`` in the gait (Section 4.4.2).
+
+The path and the obstacles only enter the observation and the reward, so a new path per episode
+changes nothing compiled.
 
 Observation: the signed distance from the path (m; for a line or circle exact, otherwise
 h/|∇h|), the heading θ̄ (Def. 3; θ on the control-oriented model) relative to the path's
@@ -35,6 +48,7 @@ import gymnasium as gym
 import numpy as np
 
 from ..control.joint import joint_controller_for
+from ..control.manoeuvring import HeadingController, SpeedController
 from ..control.vhc import VHCCompensators, VHCGait
 from ..guidance.implicit import Circle, ImplicitLine, path_from_mapping
 from ..observers import CurrentObserver
@@ -42,14 +56,16 @@ from ..registry import MODELS
 from ..scenarios.reader import ScenarioError, TableReader
 from ..sensors import IdealSensors
 from ..sim.blocks import ClosedLoop
-from .base import UWSnakeEnv, check_number, check_range
-from .blocks import HeldCommand
+from .base import UWSnakeEnv, check_choice, check_number, check_range
+from .blocks import HeldCommand, values_slice
 from .core import EnvConfigError
 
-__all__ = ["PathFollowingEnv", "ObstacleAvoidanceEnv", "PATH_KINDS"]
+__all__ = ["PathFollowingEnv", "ObstacleAvoidanceEnv", "PATH_KINDS", "PATH_ACTIONS"]
 
 #: Path families drawn per episode.
 PATH_KINDS = ("line", "circle", "implicit")
+#: Action modes: the gait's offset and frequency, or the heading and speed references of the cascade.
+PATH_ACTIONS = ("offset_frequency", "heading_speed")
 
 
 class PathFollowingEnv(UWSnakeEnv):
@@ -64,8 +80,11 @@ class PathFollowingEnv(UWSnakeEnv):
                  "phase_shift_deg": 40.0},
         "joint_control": {"kp": 20.0, "kd": 5.0},
         "solver": {"rtol": 1e-4, "atol": 1e-4},
+        "action": "offset_frequency",
         "max_offset": math.radians(20.0),            # rad (m on the control-oriented model)
         "frequency_range_deg_s": (30.0, 150.0),
+        "speed_range": (0.02, 0.15),                 # m/s, v_ref of action = "heading_speed"
+        "vhc_control": {},                           # (4.5)-(4.6) gains, [control] kind = "vhc" keys (Table 4.1)
         "paths": ("line", "circle", "implicit"),
         "line_offset": (-1.0, 1.0),                  # m, start off the line
         "line_direction_deg": (-30.0, 30.0),         # path direction relative to the initial heading
@@ -102,6 +121,7 @@ class PathFollowingEnv(UWSnakeEnv):
         self._i_ldot = st.state_index("compensators.lambda_dot")
         self._i_phi0 = st.state_index("compensators.phi0")
         self._i_phi0dot = st.state_index("compensators.phi0_dot")
+        self._refs = values_slice(st.fused, "references") if o["action"] == "heading_speed" else None
         n_obs = 8 + (2 if self._est is not None else 0) + self.n_obstacle_obs
         self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
         self.observation_space = gym.spaces.Box(-np.inf, np.inf, shape=(n_obs,), dtype=np.float64)
@@ -114,14 +134,19 @@ class PathFollowingEnv(UWSnakeEnv):
     # ------------------------------------------------------------------ options and loop
     def _check_options(self, o) -> None:
         E = self.env_id
+        o["action"] = check_choice(E, "action", o["action"], PATH_ACTIONS)
         o["max_offset"] = check_number(E, "max_offset", o["max_offset"], gt=0)
+        lo, hi = check_range(E, "speed_range", o["speed_range"], ge=0)
+        o["speed_range"] = (lo, hi)
+        o["vhc_control"] = self._read_vhc_control(o["vhc_control"])
         lo, hi = check_range(E, "frequency_range_deg_s", o["frequency_range_deg_s"], ge=0)
         if lo <= 0:
             raise EnvConfigError(f"{E}: option frequency_range_deg_s = {o['frequency_range_deg_s']!r}: "
                                  "the frequencies must be > 0")
         o["frequency_range_deg_s"] = (lo, hi)
         paths = o["paths"]
-        if isinstance(paths, str) or not paths or any(p not in PATH_KINDS for p in paths):
+        if (isinstance(paths, str) or not isinstance(paths, (list, tuple)) or not paths
+                or any(p not in PATH_KINDS for p in paths)):
             raise EnvConfigError(f"{E}: option paths = {paths!r}: must be a non-empty list of "
                                  f"{', '.join(map(repr, PATH_KINDS))}")
         o["paths"] = tuple(paths)
@@ -132,7 +157,7 @@ class PathFollowingEnv(UWSnakeEnv):
             raise EnvConfigError(f"{E}: option circle_radius = {o['circle_radius']!r}: radii must be > 0 (m)")
         if "implicit" in o["paths"]:
             ex = o["expressions"]
-            if isinstance(ex, str) or not ex:
+            if isinstance(ex, str) or not isinstance(ex, (list, tuple)) or not ex:
                 raise EnvConfigError(f"{E}: option expressions = {ex!r}: must be a non-empty list of "
                                      "expressions h(p_x, p_y)")
             for i, text in enumerate(ex):
@@ -146,14 +171,43 @@ class PathFollowingEnv(UWSnakeEnv):
             raise EnvConfigError(f"{E}: option observe_current_estimate = {o['observe_current_estimate']!r}: "
                                  "must be true or false")
 
+    def _read_vhc_control(self, table):
+        """The ``vhc_control`` option: keys of a ``[control] kind = "vhc"`` table (scenario reader)."""
+        from ..registry import read_parameters
+        from ..scenarios.guidance import VHCControlSpec
+        if not isinstance(table, dict):
+            raise EnvConfigError(f"{self.env_id}: option vhc_control = {table!r}: must be a table (dict) of "
+                                 "[control] kind = \"vhc\" keys (epsilon, k_n, k_1, k_2, k_z, k_lambda, ...)")
+        data = {"kind": "vhc", **table}
+        try:
+            spec = read_parameters(VHCControlSpec, TableReader(data, "vhc_control"))
+        except (ScenarioError, ValueError) as exc:
+            raise EnvConfigError(f"{self.env_id}: option {exc}") from None
+        for key in ("heading_ref", "speed_ref", "lambda_dot0", "heading_control", "speed_control"):
+            if key in table or f"{key}_deg" in table or f"{key}_deg_s" in table:
+                raise EnvConfigError(f"{self.env_id}: option vhc_control.{key}: not an option here (the action "
+                                     "gives the references; the gait's frequency_deg_s gives λ̇(0))")
+        return spec
+
     def _build(self, current) -> ClosedLoop:
         sc = self._scenario(current)
         model = MODELS[sc.model].build(sc)
         self.model = model
         g = sc.gait
-        blocks = [HeldCommand(["u_lambda", "u_phi0"], [0, 0]),
+        o = self.opts
+        if o["action"] == "heading_speed":
+            cs = o["vhc_control"]
+            command = [HeldCommand(["theta_ref", "dtheta_ref", "v_ref"], [0, 0, 0], name="references"),
+                       HeadingController(epsilon=cs.epsilon, k_n=cs.k_n, k_1=cs.k_1, k_2=cs.k_2),
+                       SpeedController(k_z=cs.k_z, k_lambda=cs.k_lambda, k_i=cs.k_speed_integral,
+                                       start_time=cs.speed_start_time, speed_scale=cs.speed_scale)]
+            limit = cs.phi0_limit
+        else:
+            command = [HeldCommand(["u_lambda", "u_phi0"], [0, 0])]
+            limit = math.inf
+        blocks = [*command,
                   VHCCompensators(lambda_dot0=g.frequency),
-                  VHCGait(g.amplitude, g.profile, g.phase_shift),
+                  VHCGait(g.amplitude, g.profile, g.phase_shift, phi0_limit=limit),
                   joint_controller_for(model, sc.gains),
                   IdealSensors(model, speed="v_t_rel"), model]
         if self.opts["observe_current_estimate"]:
@@ -233,6 +287,24 @@ class PathFollowingEnv(UWSnakeEnv):
         return self._obs(*self._measured), {"current": self.current, "path": self.path.describe(),
                                             "obstacles": [list(c) + [r] for c, r in self.obstacles]}
 
+    def action_to_references(self, action) -> tuple[float, float]:
+        """``(θ_ref, v_ref)`` of an action in [−1, 1]² (``action = "heading_speed"``): θ_ref relative to the
+        path's tangent direction γ at the CM now."""
+        a = np.clip(np.asarray(action, dtype=np.float64).reshape(2), -1.0, 1.0)
+        t = self._measured[3]
+        gam = math.atan2(t[1], t[0]) if np.all(np.isfinite(t)) else 0.0
+        lo, hi = self.opts["speed_range"]
+        return gam + math.pi * float(a[0]), lo + 0.5 * (float(a[1]) + 1.0) * (hi - lo)
+
+    def references_to_action(self, theta_ref: float, v_ref: float) -> np.ndarray:
+        """The action of ``(θ_ref, v_ref)`` (clipped): the inverse of :meth:`action_to_references`."""
+        from ..control.vhc import wrap_angle
+        t = self._measured[3]
+        gam = math.atan2(t[1], t[0]) if np.all(np.isfinite(t)) else 0.0
+        lo, hi = self.opts["speed_range"]
+        a = [wrap_angle(theta_ref - gam) / math.pi, 2.0 * (v_ref - lo) / (hi - lo) - 1.0 if hi > lo else 0.0]
+        return np.clip(np.asarray(a, dtype=np.float32), -1.0, 1.0)
+
     def action_to_command(self, action) -> tuple[float, float]:
         """``(φ0, ω)`` of an action in [−1, 1]²."""
         a = np.clip(np.asarray(action, dtype=np.float64).reshape(2), -1.0, 1.0)
@@ -250,9 +322,14 @@ class PathFollowingEnv(UWSnakeEnv):
         return self._finish(self.stepper.advance())
 
     def _apply(self, action) -> None:
-        """Set the compensator (4.2) states that hold φ0 and ω over the next period."""
-        phi0, omega = self.action_to_command(action)
+        """Set the compensator (4.2) states that hold φ0 and ω over the next period, or (``action =
+        "heading_speed"``) the held references θ_ref, θ̇_ref = 0, v_ref of (4.5)-(4.6)."""
         st = self.stepper
+        if self._refs is not None:
+            theta_ref, v_ref = self.action_to_references(action)
+            st.params[self._refs] = (theta_ref, 0.0, v_ref)
+            return
+        phi0, omega = self.action_to_command(action)
         st.x[self._i_phi0] = phi0
         st.x[self._i_phi0dot] = 0.0
         st.x[self._i_ldot] = omega

@@ -12,9 +12,11 @@ measurement held), measures the robot with the ideal sensors, and its command be
     saturated low-pass offset (Section 3.6.2), at the gait frequency of the environment
     (``ilos-complex-lateral``; ``ilos-straight-line`` on the control-oriented model). Lines only.
 ``vhc``
-    the vector field (4.13)–(4.15) with the current observer (4.10) → heading (4.5) and speed
-    (4.6) control → compensators (4.2): the action is the compensator's φ0 and λ̇
-    (``vhc-circle``). Any path; complex model.
+    the vector field (4.13)–(4.15) with the current observer (4.10) (``vhc-circle``, Table 4.1;
+    the observer with the environment's ``observer_gain`` and a zero initial estimate): the
+    action is its heading and speed references θ_ref, v_ref, for the environment's heading (4.5)
+    and speed (4.6) controllers, compensators (4.2) and VHC (4.1) (``action = "heading_speed"``:
+    the cascade of Fig. 4.4 with only its outer, slow loop sampled). Any path; complex model.
 ``set_based``
     Algorithm 1 (6.4)–(6.7) → reference filter → heading PD (6.8), at the gait frequency
     (``obstacle-on-path``); the obstacles' safe radius r_s is the obstacle radius plus the
@@ -119,7 +121,7 @@ class ThesisPolicy:
         self.name = name
         self._builtin = builtin
         self.lines_only = lines_only
-        self.output = output            # "offset": φ0 at the gait frequency; "compensator": φ0 and λ̇
+        self.output = output            # "offset": φ0 at the gait frequency; "references": θ_ref and v_ref
 
     def _data(self, env) -> dict[str, Any]:
         from ..guidance.implicit import ImplicitLine
@@ -138,7 +140,7 @@ class ThesisPolicy:
         data["initial"] = {"position": [0.0, 0.0], "heading": 0.0}
         data.pop("hardware", None)
         data["duration"] = o["episode_steps"] * o["control_period"]
-        data["output_step"] = o["control_period"]
+        data["output_step"] = data["duration"]       # the policy logs nothing
         path = env.path.describe()
         g = data.setdefault("guidance", {})
         if self.name == "ilos":
@@ -149,12 +151,19 @@ class ThesisPolicy:
             g["obstacles"] = [{"centre": list(c), "safe_radius": r + margin} for c, r in env.obstacles]
             g.pop("mode_change_margin", None)
         else:
+            if o.get("action") != "heading_speed":
+                raise EnvConfigError(f"policy {self.name!r} gives the heading and speed references of the Chapter 4 "
+                                     f"cascade: make {env.env_id} with action = 'heading_speed' (got action = "
+                                     f"{o.get('action')!r})")
             g["path"] = path
             data.setdefault("joint_control", {})["kind"] = "pd"
             freq = data["gait"].pop("frequency_deg_s", None)
             freq = math.radians(freq) if freq is not None else data["gait"].pop("frequency", None)
             if freq is not None:
                 data.setdefault("control", {})["lambda_dot0"] = freq
+            # the observer the environment offers (its gain), starting from a zero estimate
+            data["observer"] = {"kind": "current_observer", "gain": o["observer_gain"],
+                                "initial_estimate": [0.0, 0.0]}
         return data
 
     def reset(self, env, seed: int | None = None) -> None:
@@ -173,6 +182,10 @@ class ThesisPolicy:
         blocks = list(sc.stack_entry.blocks(sc, model))
         self.sensors = next(b for b in blocks if isinstance(b, IdealSensors))
         drop = (IdealSensors, SinusoidalGait, VHCGait, FeedbackLinearizingJointController, BodyShapeController)
+        if self.output == "references":      # the environment has Stages 1-2 (4.2)-(4.6); the policy is Stage 3
+            from ..control.manoeuvring import HeadingController, SpeedController
+            from ..control.vhc import VHCCompensators
+            drop += (HeadingController, SpeedController, VHCCompensators)
         stack = [b for b in blocks if not isinstance(b, drop)]
         probe = self._measure()
         self.controller = SampledController(stack, period=env.stepper.dt, probe=probe, substeps=4, name="policy")
@@ -188,8 +201,8 @@ class ThesisPolicy:
 
     def __call__(self, obs) -> np.ndarray:
         self.state, cmd = self.controller.step(self.env.stepper.t, self.state, self._measure())
-        if self.output == "compensator":
-            return self.env.command_to_action(float(cmd["phi0"]), float(cmd["lambda_dot"]))
+        if self.output == "references":
+            return self.env.references_to_action(float(cmd["theta_ref"]), float(cmd["v_ref"]))
         return self.env.command_to_action(float(cmd["phi0"]), self.frequency)
 
 
@@ -206,7 +219,7 @@ def _vhc_builtin(model: str) -> str:
 
 POLICIES: dict[str, Callable[[], Any]] = {
     "ilos": lambda: ThesisPolicy("ilos", _ilos_builtin, True, "offset"),
-    "vhc": lambda: ThesisPolicy("vhc", _vhc_builtin, False, "compensator"),
+    "vhc": lambda: ThesisPolicy("vhc", _vhc_builtin, False, "references"),
     "set_based": lambda: ThesisPolicy("set_based", lambda m: "obstacle-on-path", True, "offset"),
     "gait": GaitPolicy,
     "random": RandomPolicy,

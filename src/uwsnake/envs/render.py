@@ -56,13 +56,44 @@ def render_frame(env):
     canvas.draw()
     rgb = np.asarray(canvas.buffer_rgba())[..., :3].copy()
     if env.render_mode == "human":
-        import matplotlib.pyplot as plt
-        if getattr(env, "_figure", None) is None:
-            env._figure = plt.figure(figsize=(4.8, 4.8))
-            env._image = env._figure.add_subplot().imshow(rgb)
-            env._figure.axes[0].set_axis_off()
-        else:
-            env._image.set_data(rgb)
-        plt.pause(1.0 / env.metadata["render_fps"])
+        show_in_window(env, rgb)
         return None
     return rgb
+
+
+def interactive_backend() -> bool:
+    """Whether matplotlib's backend can open a window (a GUI or web backend, not Agg, PDF, SVG, …)."""
+    import matplotlib
+    backend = matplotlib.get_backend().lower()
+    try:
+        from matplotlib.backends import BackendFilter, backend_registry
+        batch = backend_registry.list_builtin(BackendFilter.NON_INTERACTIVE)
+    except ImportError:                                  # matplotlib < 3.9
+        from matplotlib import rcsetup
+        batch = rcsetup.non_interactive_bk
+    return backend not in {b.lower() for b in batch}
+
+
+def show_in_window(env, rgb) -> None:
+    """``render_mode="human"``: the frame in one matplotlib window, reused from step to step and shown
+    for ``1 / render_fps`` s. Under a non-interactive backend (Agg on a machine without a display)
+    nothing can be shown: one warning, then the steps go on without drawing or waiting."""
+    import gymnasium as gym
+    import matplotlib.pyplot as plt
+    if not interactive_backend():
+        if not getattr(env, "_human_warned", False):
+            import matplotlib
+            gym.logger.warn(f"render_mode='human': matplotlib's backend {matplotlib.get_backend()!r} cannot open a "
+                            "window, so nothing is shown (set MPLBACKEND to an interactive backend such as "
+                            "'TkAgg' or 'QtAgg', or use render_mode='rgb_array' for the frames)")
+            env._human_warned = True
+        return
+    fig = getattr(env, "_figure", None)
+    if fig is None or not plt.fignum_exists(fig.number):          # first frame, or the window was closed
+        env._figure = fig = plt.figure(figsize=(4.8, 4.8))
+        ax = fig.add_axes((0, 0, 1, 1))
+        ax.set_axis_off()
+        env._image = ax.imshow(rgb)
+    else:
+        env._image.set_data(rgb)
+    plt.pause(1.0 / env.metadata["render_fps"])

@@ -38,6 +38,8 @@ class UWSnakeVectorEnv(VectorEnv):
             raise EnvConfigError(f"env_id = {env_id!r}: must be one of {', '.join(ENV_IDS)}")
         if not (isinstance(num_envs, int) and num_envs >= 1):
             raise EnvConfigError(f"num_envs = {num_envs!r}: must be an integer >= 1")
+        if workers is not None and not (isinstance(workers, int) and not isinstance(workers, bool) and workers >= 1):
+            raise EnvConfigError(f"workers = {workers!r}: must be an integer >= 1 (threads), or None (one per core)")
         options.pop("render_mode", None)
         self.envs = [gym.make(env_id, **options).unwrapped for _ in range(num_envs)]
         self.num_envs = num_envs

@@ -623,7 +623,7 @@ def compose_blocks(sc, model) -> list:
     registered stack passes to the loop."""
     from ..control.composition import (ForwardSpeedMeasurement, FourthOrderReferenceFilter, ConstantSpeedReference,
                                        PhaseCompensator)
-    from ..control.filters import SaturatedLowPass, ThirdOrderReferenceFilter
+    from ..control.filters import ThirdOrderReferenceFilter
     from ..control.manoeuvring import Disabled
     from ..control.vhc import VHCCompensators, VHCGait
     from ..gaits import OffsetInputGait

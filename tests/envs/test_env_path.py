@@ -99,6 +99,29 @@ def test_vhc_converges_through_the_cascade_references():
     assert np.mean(returns) > evaluate(env, make_policy("random"), episodes=2, seed=0).mean()
 
 
+def test_set_based_passes_an_obstacle_on_the_path_where_ilos_collides():
+    """Algorithm 1 (Chapter 6) as a policy: with an obstacle of radius 0.3 m on the line 2 m ahead,
+    the set-based reference policy swims past it without a link touching it (its safe circle is the
+    rim plus clearance_margin); ILOS, which has no avoidance, runs into it."""
+    env = gym.make("uwsnake/ObstacleAvoidance-v0", line_offset=(0, 0), line_direction_deg=(0, 0),
+                   n_obstacles=(1, 1), obstacle_distance=(2.0, 2.0), obstacle_lateral=(0, 0),
+                   obstacle_radius=(0.3, 0.3), current_speed=(0, 0), episode_steps=500).unwrapped
+    outcome = {}
+    for name in ("set_based", "ilos"):
+        policy = make_policy(name)
+        obs, _ = env.reset(seed=0)
+        policy.reset(env, seed=0)
+        clearance, done = [], False
+        while not done:
+            obs, r, term, trunc, info = env.step(policy(obs))
+            clearance.append(info["clearance"])
+            done = term or trunc
+        outcome[name] = (term, min(clearance), env._measured[1][0])
+    term, c_min, x_end = outcome["set_based"]
+    assert not term and c_min > 0 and x_end > 2.0 + 0.3 + 1.0       # past the obstacle, never touching it
+    assert outcome["ilos"][0] and outcome["ilos"][1] < 0
+
+
 def test_collision_ends_the_episode():
     env = gym.make("uwsnake/ObstacleAvoidance-v0", line_offset=(0, 0), line_direction_deg=(0, 0),
                    n_obstacles=(1, 1), obstacle_distance=(1.2, 1.2), obstacle_lateral=(0, 0),

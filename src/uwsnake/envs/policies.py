@@ -187,8 +187,17 @@ class ThesisPolicy:
             from ..control.vhc import VHCCompensators
             drop += (HeadingController, SpeedController, VHCCompensators)
         stack = [b for b in blocks if not isinstance(b, drop)]
+        # the stack's explicit wiring among the kept blocks (as the hardware-like loop keeps it); a
+        # source outside them is a measurement, named by its bare signal
+        entry = sc.stack_entry
+        connect, aliases = ((w(sc) if callable(w) else w) for w in (entry.connect, entry.aliases))
+        inner = {b.name for b in stack}
+        connect = {k: (v if v.partition(".")[0] in inner else v.partition(".")[2] or v)
+                   for k, v in dict(connect).items() if k.partition(".")[0] in inner}
+        aliases = {k: v for k, v in dict(aliases).items() if k.partition(".")[0] in inner}
         probe = self._measure()
-        self.controller = SampledController(stack, period=env.stepper.dt, probe=probe, substeps=4, name="policy")
+        self.controller = SampledController(stack, period=env.stepper.dt, probe=probe, substeps=4, name="policy",
+                                            connect=connect, aliases=aliases)
         self.state = self.controller.initial_inner_state()
         self.frequency = sc.gait.frequency
 

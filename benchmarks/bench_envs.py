@@ -83,10 +83,10 @@ def main() -> None:
         anchor = None
         print(f"MuJoCo Swimmer-v5 not measured: {type(exc).__name__}: {exc}")
     cores = os.cpu_count() or 1
-    print(f"{'environment':52s} {'single steps/s':>15s} {'(per CPU s)':>12s} {f'vector x{args.robots}':>12s} "
+    print(f"{'environment':64s} {'single steps/s':>15s} {'(per CPU s)':>12s} {f'vector x{args.robots}':>12s} "
           f"{'(per CPU s)':>12s}")
     for name, s, v in rows:
-        print(f"{name:52s} {s[0]:15,.0f} {s[1]:12,.0f} {v[0]:12,.0f} {v[1]:12,.0f}")
+        print(f"{name:64s} {s[0]:15,.0f} {s[1]:12,.0f} {v[0]:12,.0f} {v[1]:12,.0f}")
     print(f"(per CPU s: steps per CPU second of this process, i.e. what one idle core does; the vector env "
           f"runs one thread per core, so an idle {cores}-core machine does about {cores}x that)")
     for name, s, v in rows[:n_ours]:

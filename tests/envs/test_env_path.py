@@ -80,6 +80,7 @@ def test_vhc_converges_through_the_cascade_references():
     the CM's sway with the gait and the approach's overshoot), and earns more than random references."""
     env = gym.make("uwsnake/PathFollowing-v0", action="heading_speed", paths=["line", "circle"],
                    line_offset=(0.8, 1.0), current_speed=(0.03, 0.03)).unwrapped
+    check_env(env)                             # the action mode passes Gymnasium's checker too
     vhc = make_policy("vhc")
     kinds, returns = set(), []
     for seed in (0, 2):                        # a circle and a line

@@ -39,9 +39,21 @@ accepted, so a state that overflows almost always shows as status 3, rarely as s
 
 Differences from SciPy, none of which changes the method's accuracy:
 
-* a non-finite derivative in a Newton iteration ends the run with status 3 (SciPy would treat it
-  as a failed iteration and halve the step; the uwsnake SciPy path stops there too, because its
-  right-hand-side wrapper raises on a non-finite derivative);
+* a non-finite derivative at a Newton iterate is a failed iteration, as in SciPy (whose norms
+  turn NaN there): the Jacobian is refreshed or the step halved. A non-finite derivative at the
+  predictor, at the segment start or in a Jacobian column still ends the run with status 3 (the
+  uwsnake SciPy path stops at any non-finite derivative, because its right-hand-side wrapper
+  raises);
+* the per-column step factor of ``num_jac`` is capped at ``_JAC_MAX_FACTOR = 0.1`` (MATLAB's
+  ``numjac`` caps it the same way, at ``facmax = 0.1``; SciPy's port does not). SciPy's factor
+  grows tenfold at every Jacobian for a column on which the right-hand side does not depend
+  (the CM position of a loop whose guidance is sampled: nothing continuous reads it); a fresh
+  SciPy solver per segment never lets it grow far, but with ``KEEP_JACOBIAN`` it carried over
+  hundreds of Jacobians and reached 1.5e159 in ``setbased-vhc`` at rtol = atol = 1e-6, so that
+  the difference step of ``p_x`` was 1e159 m once the Mode 2 circle of Algorithm 1 made the
+  right-hand side depend on the position again, the derivative there overflowed and the run
+  ended at t = 70.27 s. With the cap the perturbation never exceeds a tenth of the state's scale,
+  a column without dependence stays exactly zero, and that run finishes;
 * the first Jacobian of a segment reuses the derivative already evaluated at the segment start
   (SciPy evaluates it again) — one evaluation fewer per segment;
 * with ``KEEP_JACOBIAN`` (a constant of the generated module, default on;
@@ -75,6 +87,7 @@ _JAC_DIFF_REJECT = _BDF_EPS ** 0.875
 _JAC_DIFF_SMALL = _BDF_EPS ** 0.75
 _JAC_DIFF_BIG = _BDF_EPS ** 0.25
 _JAC_MIN_FACTOR = 1e3 * _BDF_EPS
+_JAC_MAX_FACTOR = 0.1
 
 
 @njit
@@ -181,7 +194,8 @@ def _bdf_argmax_abs_diff(fc, f):
 
 @njit
 def _bdf_jac(t, bm, y, f, z, p, ext, s, g, threshold, factor, J, ytmp, fc, fc2):
-    """SciPy's num_jac (dense): J[:, j] by forward differences, factor adapted in place.
+    """SciPy's num_jac (dense): J[:, j] by forward differences, factor adapted in place and
+    capped at _JAC_MAX_FACTOR (a difference from SciPy; see the module docstring).
 
     Returns (evaluations, ok); ok is False when an evaluation was not finite."""
     n = y.shape[0]
@@ -204,8 +218,8 @@ def _bdf_jac(t, bm, y, f, z, p, ext, s, g, threshold, factor, J, ytmp, fc, fc2):
         mi, md = _bdf_argmax_abs_diff(fc, f)
         sc = max(abs(f[mi]), abs(fc[mi]))
         use2 = False
-        if md < _JAC_DIFF_REJECT * sc:
-            nf = 10.0 * factor[j]
+        nf = min(10.0 * factor[j], _JAC_MAX_FACTOR)
+        if md < _JAC_DIFF_REJECT * sc and nf > factor[j]:
             hn = (y[j] + nf * ysc) - y[j]
             ytmp[j] = y[j] + hn
             _f(t, bm, ytmp, z, p, ext, s, g, fc2)
@@ -234,6 +248,8 @@ def _bdf_jac(t, bm, y, f, z, p, ext, s, g, threshold, factor, J, ytmp, fc, fc2):
             factor[j] *= 0.1
         if factor[j] < _JAC_MIN_FACTOR:
             factor[j] = _JAC_MIN_FACTOR
+        elif factor[j] > _JAC_MAX_FACTOR:
+            factor[j] = _JAC_MAX_FACTOR
     return cnt, True
 
 

@@ -19,8 +19,8 @@ from scipy.integrate import solve_ivp  # noqa: E402
 from scipy.linalg import expm  # noqa: E402
 
 from uwsnake.sim import ClosedLoop, SolverOptions, simulate  # noqa: E402
-from uwsnake.sim._testblocks import (Blowup, Constant, DomainEdge, LinearSystem, SampledCommand, StiffLag,  # noqa: E402
-                                     VanDerPol)
+from uwsnake.sim._testblocks import (Blowup, Constant, DomainEdge, LinearSystem, PositiveDecay,  # noqa: E402
+                                     SampledCommand, StiffLag, VanDerPol)
 from uwsnake.sim.fuse import FusedLoop, unfusable_reason  # noqa: E402
 from uwsnake.sim.kernel import compile_source  # noqa: E402
 from uwsnake.sim.simulate import output_grid  # noqa: E402
@@ -225,6 +225,37 @@ def test_non_finite_derivative_is_status_3():
     # the RK45 integrate of the same module fails the same way
     rk = run_bdf(fl, mod, 2.0, output_step=0.1, fn="integrate")
     assert rk["code"] == 3 and 0.5 < rk["info"][1] <= 1.0
+
+
+def _stopping_at_non_finite_iterates(source: str) -> str:
+    """The compiled BDF as it was before issue 15: a non-finite derivative at a Newton iterate or
+    at the predictor (where the Jacobian is refreshed) ends the run with status 3."""
+    stop = "return _stop(info, filled, t, n_rhs, 3)"
+    a = "if code == -1:\n                        nonfinite = True"
+    b = "if not _finite(fk):\n                            nonfinite = True\n                            break"
+    assert source.count(a) == 1 and source.count(b) == 1
+    return (source.replace(a, "if code == -1:\n                        " + stop)
+            .replace(b, "if not _finite(fk):\n                            " + stop))
+
+
+def test_non_finite_newton_iterate_reduces_the_step_instead_of_ending_the_run():
+    """x' = -50 x, NaN for x <= 0: the solution e^{-50 t} never leaves the domain, but once x is
+    below atol the steps grow and the extrapolated predictor (the first Newton iterate) lands
+    below 0. As in SciPy, such an iterate is a failed iteration and the step is reduced: the run
+    completes, within the tolerances of the exact solution. The integrator of before, which
+    stopped at the first non-finite iterate, ends there with status 3."""
+    loop = ClosedLoop([PositiveDecay(k=50.0, x0=1.0)])
+    fl, mod = bdf_module(loop)
+    r = run_bdf(fl, mod, 4.0, output_step=0.05)
+    assert r["code"] == 0 and r["info"][0] == len(r["t"])
+    x = r["X"][:, 0]
+    np.testing.assert_allclose(x, np.exp(-50.0 * r["t"]), rtol=0, atol=10 * TOL)
+    old = compile_source(_stopping_at_non_finite_iterates(fl.source), prefix="loop")
+    o = run_bdf(fl, old, 4.0, output_step=0.05)
+    assert o["code"] == 3 and o["info"][1] < 4.0
+    # through the public API: a finished run
+    res = simulate(loop, 4.0, output_step=0.05, solver=SolverOptions(method="BDF"))
+    assert res.ok, res.message
 
 
 def test_budget_is_status_4():

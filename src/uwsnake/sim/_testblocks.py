@@ -10,6 +10,9 @@ imports kernels by module and name, so they live in the package):
   (``x0' = -k (x0 - cmd)``, ``x1' = x0 - x1``) whose sampled update reads the lag's output;
 * :class:`DomainEdge` — ``x' = -rate`` while ``x > 0``, NaN beyond: the derivative becomes
   non-finite when the state leaves its domain;
+* :class:`PositiveDecay` — ``x' = -k x`` for ``x > 0``, NaN at and below 0: the exact solution
+  ``e^{-kt}`` stays in the domain, but BDF's extrapolated predictor (and Newton iterates from
+  it) overshoot below 0 once x is small against the step;
 * :class:`Blowup` — ``x' = c x²``, which blows up in finite time (the step size collapses);
 * :class:`Constant` — a stateless source (a loop without continuous states).
 """
@@ -22,7 +25,7 @@ import numpy as np
 
 from .kernel import Kernel, KernelBlock, njit
 
-__all__ = ["VanDerPol", "LinearSystem", "SampledCommand", "StiffLag", "DomainEdge", "Blowup", "Constant"]
+__all__ = ["VanDerPol", "LinearSystem", "SampledCommand", "StiffLag", "DomainEdge", "PositiveDecay", "Blowup", "Constant"]
 
 
 @njit
@@ -190,6 +193,32 @@ class DomainEdge(KernelBlock):
 
     def kernel(self) -> Kernel:
         return Kernel(np.array([self.rate, self.k]), edge_outputs, edge_derivatives)
+
+
+@njit
+def positive_decay_derivatives(t, x, z, u, p, dx):  # pragma: no cover - compiled
+    dx[0] = -p[0] * x[0] if x[0] > 0.0 else math.nan
+
+
+class PositiveDecay(KernelBlock):
+    """``x' = -k x`` while ``x > 0`` (NaN at and below 0); output ``decay_x`` = x."""
+
+    name = "decay"
+    state_names = ("x",)
+    input_names = ()
+    output_names = ("decay_x",)
+    output_shapes = {"decay_x": ()}
+    feedthrough = False
+
+    def __init__(self, k: float = 50.0, x0: float = 1.0) -> None:
+        self.k = float(k)
+        self.x0 = np.array([x0], dtype=float)
+
+    def initial_state(self) -> np.ndarray:
+        return self.x0.copy()
+
+    def kernel(self) -> Kernel:
+        return Kernel(np.array([self.k]), edge_outputs, positive_decay_derivatives)
 
 
 @njit

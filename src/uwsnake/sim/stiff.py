@@ -16,8 +16,9 @@ with the contract of the generated ``integrate`` (Dormand–Prince): segments
 segment), time clamped to ``nextafter(b, -inf)`` inside a segment, the output grid filled from
 the dense output as steps pass grid points (grid points within 1e-12 after a step end included),
 ``info = [filled, t reached, n_rhs, status]``; the status (also returned) is 0 ok, 1 step too
-small, 2 non-finite state (``y_last`` holds it), 3 non-finite derivative (any evaluation: the
-initial one, a Newton iteration or a Jacobian column), 4 more than ``max_rhs`` evaluations,
+small, 2 non-finite state (``y_last`` holds it), 3 non-finite derivative (at a segment start: its
+first evaluation, initial step or first Jacobian; inside a step it is a failed iteration,
+and status 3 is returned when the step then halves below the spacing of the numbers), 4 more than ``max_rhs`` evaluations,
 5 a stop requested through ``ctl`` (Ctrl-C, the wall-clock budget), 6 a guarded quantity out of
 its range (``_guard``: checked after each accepted step, reading only, so the steps are unchanged).
 
@@ -40,10 +41,13 @@ accepted, so a state that overflows almost always shows as status 3, rarely as s
 Differences from SciPy, none of which changes the method's accuracy:
 
 * a non-finite derivative at a Newton iterate is a failed iteration, as in SciPy (whose norms
-  turn NaN there): the Jacobian is refreshed or the step halved. A non-finite derivative at the
-  predictor, at the segment start or in a Jacobian column still ends the run with status 3 (the
-  uwsnake SciPy path stops at any non-finite derivative, because its right-hand-side wrapper
-  raises);
+  turn NaN there): the Jacobian is refreshed at the predictor or the step halved. Where the
+  derivative at the predictor, or a column of the refreshed Jacobian, is not finite (the
+  extrapolated predictor left the domain), the old Jacobian is kept and the step halved; SciPy
+  would factor the NaN Jacobian, never converge again and fail with a step underflow. Only a
+  non-finite derivative at an accepted state (a segment start, its initial step, its first
+  Jacobian) ends the run with status 3 (the uwsnake SciPy path stops at any non-finite
+  derivative, because its right-hand-side wrapper raises);
 * the per-column step factor of ``num_jac`` is capped at ``_JAC_MAX_FACTOR = 0.1`` (MATLAB's
   ``numjac`` caps it the same way, at ``facmax = 0.1``; SciPy's port does not). SciPy's factor
   grows tenfold at every Jacobian for a column on which the right-hand side does not depend
@@ -332,6 +336,7 @@ def integrate_bdf(x0, z, p, ext, seg_t, seg_due, due_table, t_grid, X, Z, rtol, 
     U = np.empty((6, 6))
     RU = np.empty((6, 6))
     J = np.empty((n, n))
+    Jn = np.empty((n, n))
     A = np.empty((n, n))
     piv = np.zeros(n, dtype=np.int64)
     jfac = np.empty(n)
@@ -389,13 +394,15 @@ def integrate_bdf(x0, z, p, ext, seg_t, seg_due, due_table, t_grid, X, Z, rtol, 
                 n_equal_steps = 0
                 lu_ok = False
             current_jac = False
+            nonfinite = False
             accepted = False
             t_new = t
             n_iter = 1
             error_norm = 0.0
             while not accepted:
                 if not (h_abs >= min_step):
-                    return _stop(info, filled, t, n_rhs, 1)
+                    # halved down to nothing: because the derivative was not finite ahead (status 3)?
+                    return _stop(info, filled, t, n_rhs, 3 if nonfinite else 1)
                 if n_rhs > max_rhs:
                     return _stop(info, filled, t, n_rhs, 4)
                 t_new = t + h_abs
@@ -433,21 +440,30 @@ def integrate_bdf(x0, z, p, ext, seg_t, seg_due, due_table, t_grid, X, Z, rtol, 
                     # a non-finite derivative at a Newton iterate is a failed iteration, not the end of
                     # the run: SciPy's norms turn NaN there and it reduces the step the same way
                     converged = code == 1
+                    if code == -1:
+                        nonfinite = True
                     if not converged:
                         if current_jac:
                             break
+                        # a fresh Jacobian at the predictor, as SciPy; where the derivative is not
+                        # finite there (an extrapolation past the domain), the old Jacobian is kept
+                        # and the step halved: SciPy would factor a NaN matrix and fail later
+                        current_jac = True
                         _f(t_new, bm, y_pred, z, p, ext, s, g, fk)
                         n_rhs += 1
                         if not _finite(fk):
-                            return _stop(info, filled, t, n_rhs, 3)
-                        for i in range(n):
-                            f[i] = fk[i]
-                        cnt, ok = _bdf_jac(t_new, bm, y_pred, f, z, p, ext, s, g, atol, jfac, J, ytmp, fc, fc2)
+                            nonfinite = True
+                            break
+                        cnt, ok = _bdf_jac(t_new, bm, y_pred, fk, z, p, ext, s, g, atol, jfac, Jn, ytmp, fc, fc2)
                         n_rhs += cnt
                         if not ok:
-                            return _stop(info, filled, t, n_rhs, 3)
+                            nonfinite = True
+                            break
+                        for i in range(n):
+                            f[i] = fk[i]
+                            for j in range(n):
+                                J[i, j] = Jn[i, j]
                         lu_ok = False
-                        current_jac = True
                 if not converged:
                     h_abs *= 0.5
                     _bdf_change_D(D, order, 0.5, R, U, RU, W)

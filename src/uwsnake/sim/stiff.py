@@ -16,8 +16,9 @@ with the contract of the generated ``integrate`` (Dormand–Prince): segments
 segment), time clamped to ``nextafter(b, -inf)`` inside a segment, the output grid filled from
 the dense output as steps pass grid points (grid points within 1e-12 after a step end included),
 ``info = [filled, t reached, n_rhs, status]``; the status (also returned) is 0 ok, 1 step too
-small, 2 non-finite state (``y_last`` holds it), 3 non-finite derivative (any evaluation: the
-initial one, a Newton iteration or a Jacobian column), 4 more than ``max_rhs`` evaluations,
+small, 2 non-finite state (``y_last`` holds it), 3 non-finite derivative (at a segment start: its
+first evaluation, initial step or first Jacobian; inside a step it is a failed iteration,
+and status 3 is returned when the step then halves below the spacing of the numbers), 4 more than ``max_rhs`` evaluations,
 5 a stop requested through ``ctl`` (Ctrl-C, the wall-clock budget), 6 a guarded quantity out of
 its range (``_guard``: checked after each accepted step, reading only, so the steps are unchanged).
 
@@ -39,9 +40,24 @@ accepted, so a state that overflows almost always shows as status 3, rarely as s
 
 Differences from SciPy, none of which changes the method's accuracy:
 
-* a non-finite derivative in a Newton iteration ends the run with status 3 (SciPy would treat it
-  as a failed iteration and halve the step; the uwsnake SciPy path stops there too, because its
-  right-hand-side wrapper raises on a non-finite derivative);
+* a non-finite derivative at a Newton iterate is a failed iteration, as in SciPy (whose norms
+  turn NaN there): the Jacobian is refreshed at the predictor or the step halved. Where the
+  derivative at the predictor, or a column of the refreshed Jacobian, is not finite (the
+  extrapolated predictor left the domain), the old Jacobian is kept and the step halved; SciPy
+  would factor the NaN Jacobian, never converge again and fail with a step underflow. Only a
+  non-finite derivative at an accepted state (a segment start, its initial step, its first
+  Jacobian) ends the run with status 3 (the uwsnake SciPy path stops at any non-finite
+  derivative, because its right-hand-side wrapper raises);
+* the per-column step factor of ``num_jac`` is capped at ``_JAC_MAX_FACTOR = 0.1`` (MATLAB's
+  ``numjac`` caps it the same way, at ``facmax = 0.1``; SciPy's port does not). SciPy's factor
+  grows tenfold at every Jacobian for a column on which the right-hand side does not depend
+  (the CM position of a loop whose guidance is sampled: nothing continuous reads it); a fresh
+  SciPy solver per segment never lets it grow far, but with ``KEEP_JACOBIAN`` it carried over
+  hundreds of Jacobians and reached 1.5e159 in ``setbased-vhc`` at rtol = atol = 1e-6, so that
+  the difference step of ``p_x`` was 1e159 m once the Mode 2 circle of Algorithm 1 made the
+  right-hand side depend on the position again, the derivative there overflowed and the run
+  ended at t = 70.27 s. With the cap the perturbation never exceeds a tenth of the state's scale,
+  a column without dependence stays exactly zero, and that run finishes;
 * the first Jacobian of a segment reuses the derivative already evaluated at the segment start
   (SciPy evaluates it again) — one evaluation fewer per segment;
 * with ``KEEP_JACOBIAN`` (a constant of the generated module, default on;
@@ -75,6 +91,7 @@ _JAC_DIFF_REJECT = _BDF_EPS ** 0.875
 _JAC_DIFF_SMALL = _BDF_EPS ** 0.75
 _JAC_DIFF_BIG = _BDF_EPS ** 0.25
 _JAC_MIN_FACTOR = 1e3 * _BDF_EPS
+_JAC_MAX_FACTOR = 0.1
 
 
 @njit
@@ -181,7 +198,8 @@ def _bdf_argmax_abs_diff(fc, f):
 
 @njit
 def _bdf_jac(t, bm, y, f, z, p, ext, s, g, threshold, factor, J, ytmp, fc, fc2):
-    """SciPy's num_jac (dense): J[:, j] by forward differences, factor adapted in place.
+    """SciPy's num_jac (dense): J[:, j] by forward differences, factor adapted in place and
+    capped at _JAC_MAX_FACTOR (a difference from SciPy; see the module docstring).
 
     Returns (evaluations, ok); ok is False when an evaluation was not finite."""
     n = y.shape[0]
@@ -204,8 +222,8 @@ def _bdf_jac(t, bm, y, f, z, p, ext, s, g, threshold, factor, J, ytmp, fc, fc2):
         mi, md = _bdf_argmax_abs_diff(fc, f)
         sc = max(abs(f[mi]), abs(fc[mi]))
         use2 = False
-        if md < _JAC_DIFF_REJECT * sc:
-            nf = 10.0 * factor[j]
+        nf = min(10.0 * factor[j], _JAC_MAX_FACTOR)
+        if md < _JAC_DIFF_REJECT * sc and nf > factor[j]:
             hn = (y[j] + nf * ysc) - y[j]
             ytmp[j] = y[j] + hn
             _f(t, bm, ytmp, z, p, ext, s, g, fc2)
@@ -234,6 +252,8 @@ def _bdf_jac(t, bm, y, f, z, p, ext, s, g, threshold, factor, J, ytmp, fc, fc2):
             factor[j] *= 0.1
         if factor[j] < _JAC_MIN_FACTOR:
             factor[j] = _JAC_MIN_FACTOR
+        elif factor[j] > _JAC_MAX_FACTOR:
+            factor[j] = _JAC_MAX_FACTOR
     return cnt, True
 
 
@@ -316,6 +336,7 @@ def integrate_bdf(x0, z, p, ext, seg_t, seg_due, due_table, t_grid, X, Z, rtol, 
     U = np.empty((6, 6))
     RU = np.empty((6, 6))
     J = np.empty((n, n))
+    Jn = np.empty((n, n))
     A = np.empty((n, n))
     piv = np.zeros(n, dtype=np.int64)
     jfac = np.empty(n)
@@ -373,13 +394,15 @@ def integrate_bdf(x0, z, p, ext, seg_t, seg_due, due_table, t_grid, X, Z, rtol, 
                 n_equal_steps = 0
                 lu_ok = False
             current_jac = False
+            nonfinite = False
             accepted = False
             t_new = t
             n_iter = 1
             error_norm = 0.0
             while not accepted:
                 if not (h_abs >= min_step):
-                    return _stop(info, filled, t, n_rhs, 1)
+                    # halved down to nothing: because the derivative was not finite ahead (status 3)?
+                    return _stop(info, filled, t, n_rhs, 3 if nonfinite else 1)
                 if n_rhs > max_rhs:
                     return _stop(info, filled, t, n_rhs, 4)
                 t_new = t + h_abs
@@ -417,21 +440,30 @@ def integrate_bdf(x0, z, p, ext, seg_t, seg_due, due_table, t_grid, X, Z, rtol, 
                     # a non-finite derivative at a Newton iterate is a failed iteration, not the end of
                     # the run: SciPy's norms turn NaN there and it reduces the step the same way
                     converged = code == 1
+                    if code == -1:
+                        nonfinite = True
                     if not converged:
                         if current_jac:
                             break
+                        # a fresh Jacobian at the predictor, as SciPy; where the derivative is not
+                        # finite there (an extrapolation past the domain), the old Jacobian is kept
+                        # and the step halved: SciPy would factor a NaN matrix and fail later
+                        current_jac = True
                         _f(t_new, bm, y_pred, z, p, ext, s, g, fk)
                         n_rhs += 1
                         if not _finite(fk):
-                            return _stop(info, filled, t, n_rhs, 3)
-                        for i in range(n):
-                            f[i] = fk[i]
-                        cnt, ok = _bdf_jac(t_new, bm, y_pred, f, z, p, ext, s, g, atol, jfac, J, ytmp, fc, fc2)
+                            nonfinite = True
+                            break
+                        cnt, ok = _bdf_jac(t_new, bm, y_pred, fk, z, p, ext, s, g, atol, jfac, Jn, ytmp, fc, fc2)
                         n_rhs += cnt
                         if not ok:
-                            return _stop(info, filled, t, n_rhs, 3)
+                            nonfinite = True
+                            break
+                        for i in range(n):
+                            f[i] = fk[i]
+                            for j in range(n):
+                                J[i, j] = Jn[i, j]
                         lu_ok = False
-                        current_jac = True
                 if not converged:
                     h_abs *= 0.5
                     _bdf_change_D(D, order, 0.5, R, U, RU, W)

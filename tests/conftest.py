@@ -112,6 +112,19 @@ def rot():
     return rotation
 
 
+def _sigint_default() -> None:
+    """``preexec_fn`` of a child that must see Ctrl-C: a test worker (pytest-xdist, or one where a
+    test started dask) may ignore SIGINT, and a child inherits SIG_IGN, so Python would never raise
+    KeyboardInterrupt in it."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
+@pytest.fixture
+def sigint_default():
+    """The ``preexec_fn`` that gives a subprocess SIGINT at its default action (see ``_sigint_default``)."""
+    return _sigint_default
+
+
 def _interrupt_until_it_ends(proc, timeout: float = 60.0) -> str:
     """One Ctrl-C, then wait for the process to end; returns stderr (a note if it had to be killed)."""
     proc.send_signal(signal.SIGINT)

@@ -7,7 +7,6 @@ import csv
 import json
 import math
 import os
-import signal
 import subprocess
 import sys
 import time
@@ -27,13 +26,6 @@ output_step = 0.05
 scaling = "eel_like"
 max_link_angle_deg = 20
 """
-
-
-def _sigint_default() -> None:
-    """``preexec_fn`` of a child that must see Ctrl-C: a test worker (pytest-xdist, or one where a
-    test started dask) may ignore SIGINT, and a child inherits SIG_IGN, so Python would never raise
-    KeyboardInterrupt in it."""
-    signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
 def _one_line(capsys, argv, needle, code=2):
@@ -242,7 +234,7 @@ def _consistent(out: Path) -> None:
 LONG_DURATION = 20000.0
 
 
-def _start_long_run(tmp_path, out, backend):
+def _start_long_run(tmp_path, out, backend, sigint_default):
     out.mkdir(parents=True, exist_ok=True)
     (out / "summary.json").write_text(json.dumps({"status": "ok", "config": {"duration": 1.0}}))
     (out / "old-marker.png").write_text("old")
@@ -251,7 +243,7 @@ def _start_long_run(tmp_path, out, backend):
     cmd = [sys.executable, "-c", "import sys; from uwsnake.cli import main; sys.exit(main())",
            "run", scen, "--out", str(out), "--no-plots", "--set", f"solver.backend={backend}"]
     return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            preexec_fn=_sigint_default)
+                            preexec_fn=sigint_default)
 
 
 def _wait_until_cleared(proc, out, timeout=60.0):
@@ -263,9 +255,9 @@ def _wait_until_cleared(proc, out, timeout=60.0):
     time.sleep(1.0)                                            # well into the simulation
 
 
-def test_sigint_ends_the_run_cleanly(tmp_path, interrupt):
+def test_sigint_ends_the_run_cleanly(tmp_path, interrupt, sigint_default):
     out = tmp_path / "o"
-    proc = _start_long_run(tmp_path, out, "python")
+    proc = _start_long_run(tmp_path, out, "python", sigint_default)
     _wait_until_cleared(proc, out)
     err = interrupt(proc)
     assert proc.returncode == 130, err
@@ -278,9 +270,9 @@ def test_sigint_ends_the_run_cleanly(tmp_path, interrupt):
 
 
 @pytest.mark.parametrize("delay", [0.0, 1.0, 3.0])
-def test_sigkill_leaves_nothing_inconsistent(tmp_path, delay):
+def test_sigkill_leaves_nothing_inconsistent(tmp_path, delay, sigint_default):
     out = tmp_path / "o"
-    proc = _start_long_run(tmp_path, out, "python")
+    proc = _start_long_run(tmp_path, out, "python", sigint_default)
     _wait_until_cleared(proc, out)
     time.sleep(delay)
     proc.kill()

@@ -7,7 +7,6 @@ import csv
 import json
 import math
 import re
-import signal
 import subprocess
 import sys
 import time
@@ -36,13 +35,6 @@ output_step = 0.05
 scaling = "eel_like"
 max_link_angle_deg = 20
 """
-
-
-def _sigint_default() -> None:
-    """``preexec_fn`` of a child that must see Ctrl-C: a test worker (pytest-xdist, or one where a
-    test started dask) may ignore SIGINT, and a child inherits SIG_IGN, so Python would never raise
-    KeyboardInterrupt in it."""
-    signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
 def _loop(**top):
@@ -136,7 +128,7 @@ def test_solver_limits_are_read_and_checked(capsys):
 
 
 # ---------------------------------------------------------------- Ctrl-C inside a compiled run
-def test_sigint_stops_a_compiled_run_promptly_and_keeps_what_it_computed(tmp_path, interrupt):
+def test_sigint_stops_a_compiled_run_promptly_and_keeps_what_it_computed(tmp_path, interrupt, sigint_default):
     scen = tmp_path / "s.toml"
     scen.write_text(SMALL)
     assert main(["run", str(scen), "--out", str(tmp_path / "warm"), "--no-plots"]) == 0   # compiled and cached
@@ -147,7 +139,7 @@ def test_sigint_stops_a_compiled_run_promptly_and_keeps_what_it_computed(tmp_pat
     cmd = [sys.executable, "-c", "import sys; from uwsnake.cli import main; sys.exit(main())",
            "run", str(scen), "--out", str(out), "--no-plots", "--set", "solver.backend='compiled'"]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            preexec_fn=_sigint_default)
+                            preexec_fn=sigint_default)
     t0 = time.time()
     while not (out / RUN_MARKER).exists() and proc.poll() is None and time.time() - t0 < 60:
         time.sleep(0.05)

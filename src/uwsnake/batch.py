@@ -29,7 +29,17 @@ from .scenarios.reader import ScenarioError, apply_override
 from .sim.fuse import fuse, unfusable_reason
 from .sim.simulate import simulate
 
-__all__ = ["simulate_batch", "BatchRun", "expand_grid", "outcomes_dataset"]
+__all__ = ["simulate_batch", "BatchRun", "expand_grid", "outcomes_dataset", "BatchInterrupted"]
+
+
+class BatchInterrupted(KeyboardInterrupt):
+    """Ctrl-C during :func:`run_cells`: ``finished`` maps the index of every cell that ran to its
+    end (its outcome is complete and may be kept) to its outcome; the cells interrupted in
+    flight and those never started are not in it."""
+
+    def __init__(self, finished: dict[int, RunOutcome]) -> None:
+        super().__init__(f"interrupted after {len(finished)} finished cells")
+        self.finished = finished
 
 
 @dataclass
@@ -146,6 +156,9 @@ def run_cells(scenarios: Sequence[RunScenario], *, block_outputs: bool = True, w
     each finished cell (for progress)."""
     import os
     from concurrent.futures import ThreadPoolExecutor, as_completed
+
+    from .sim.guards import STOP_ALL
+    STOP_ALL.clear()                    # left set only by a second Ctrl-C that ended an earlier batch
     loops = [build_loop(sc) for sc in scenarios]
     compiled: list[tuple[int, Callable[[], Any]]] = []
     single: list[int] = []
@@ -170,27 +183,51 @@ def run_cells(scenarios: Sequence[RunScenario], *, block_outputs: bool = True, w
                                                              solver=sc.solver))
 
     n = max(1, min(len(compiled), workers or os.cpu_count() or 1))
+
+    def record(i: int, outcome: RunOutcome) -> None:
+        if outcome.result.status == "interrupted":          # Ctrl-C reached this robot's integrator
+            raise KeyboardInterrupt
+        outcomes[i] = outcome
+        if on_done is not None:
+            on_done(1)
+
+    def finished() -> dict[int, RunOutcome]:
+        return {i: o for i, o in enumerate(outcomes) if o is not None}
+
     if n == 1:
-        for i, task in [*compiled, *single_tasks()]:
-            _, outcomes[i] = work(i, task)
-            if on_done is not None:
-                on_done(1)
-        return outcomes  # type: ignore[return-value]
-    with ThreadPoolExecutor(n) as pool:
-        futs = [pool.submit(work, i, task) for i, task in compiled]
         try:
-            for i, task in single_tasks():
-                _, outcomes[i] = work(i, task)
-                if on_done is not None:
-                    on_done(1)
-            for fut in as_completed(futs):
-                i, outcomes[i] = fut.result()
-                if on_done is not None:
-                    on_done(1)
-        except BaseException:
-            for f in futs:
-                f.cancel()
-            raise
+            for i, task in [*compiled, *single_tasks()]:
+                record(*work(i, task))
+        except KeyboardInterrupt:
+            raise BatchInterrupted(finished()) from None
+        return outcomes  # type: ignore[return-value]
+    pool = ThreadPoolExecutor(n)
+    futs = [pool.submit(work, i, task) for i, task in compiled]
+    try:
+        for i, task in single_tasks():
+            record(*work(i, task))
+        for fut in as_completed(futs):
+            record(*fut.result())
+    except KeyboardInterrupt:
+        # Ctrl-C: no robot starts any more, the robots in flight stop at their next step
+        # (guards.STOP_ALL), and every robot that had finished is handed on to be kept
+        STOP_ALL.set()
+        for f in futs:
+            f.cancel()
+        pool.shutdown(wait=True)       # a second Ctrl-C here leaves STOP_ALL set: the robots still stop
+        STOP_ALL.clear()
+        for f in futs:
+            if f.done() and not f.cancelled() and f.exception() is None:
+                i, o = f.result()
+                if o.result.status != "interrupted" and outcomes[i] is None:
+                    outcomes[i] = o
+        raise BatchInterrupted(finished()) from None
+    except BaseException:
+        for f in futs:
+            f.cancel()
+        pool.shutdown(wait=True)
+        raise
+    pool.shutdown(wait=True)
     return outcomes  # type: ignore[return-value]
 
 

@@ -419,8 +419,8 @@ def main(argv: list[str] | None = None) -> int:
     except ScenarioError as exc:
         print(f"uwsnake: error: {_one_line(exc)}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        print("uwsnake: interrupted", file=sys.stderr)
+    except KeyboardInterrupt as exc:              # a batch says what it kept (uwsnake.engine.interrupted_summary)
+        print(f"uwsnake: {exc}" if str(exc) else "uwsnake: interrupted", file=sys.stderr)
         return 130
     except BrokenPipeError:                       # `uwsnake ... | head`
         with contextlib.suppress(OSError):

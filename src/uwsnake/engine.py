@@ -43,7 +43,8 @@ import numpy as np
 
 from .scenarios.reader import ScenarioError
 
-__all__ = ["Execution", "execution", "current", "check_scheduler", "cell_hash", "run_dataset", "LOCAL_SCHEDULERS"]
+__all__ = ["Execution", "execution", "current", "check_scheduler", "cell_hash", "run_dataset", "LOCAL_SCHEDULERS",
+           "clear_batch_outputs", "interrupted_summary", "stored_cells"]
 
 LOCAL_SCHEDULERS = ("threads", "processes", "dask")
 _ADDRESS_PREFIXES = ("tcp://", "tls://", "inproc://", "ucx://", "ws://", "wss://")
@@ -107,16 +108,39 @@ def cell_hash(sc, *, block_outputs: bool, signals: Sequence[str] | None) -> str:
     return hashlib.sha256(text.encode()).hexdigest()[:32]
 
 
-def _run_chunk(scenarios: Sequence[Any], block_outputs: bool, signals: Sequence[str] | None, workers: int | None):
-    """Simulate one chunk (in whatever process the scheduler chose): its Dataset along ``run``."""
-    from .batch import BatchRun, outcomes_dataset, run_cells
-    outcomes = run_cells(list(scenarios), block_outputs=block_outputs, workers=workers)
+class ChunkInterrupted(KeyboardInterrupt):
+    """Ctrl-C inside a chunk: ``dataset`` holds the cells of the chunk that had finished (``None``
+    if none had), ``positions`` their positions in the chunk."""
+
+    def __init__(self, dataset, positions: list[int]) -> None:
+        super().__init__(f"interrupted with {len(positions)} finished cells in the chunk")
+        self.dataset, self.positions = dataset, positions
+
+    def __reduce__(self):                 # sent back by a worker process
+        return (ChunkInterrupted, (self.dataset, self.positions))
+
+
+def _chunk_dataset(scenarios: Sequence[Any], outcomes: Sequence[Any], signals: Sequence[str] | None):
+    from .batch import BatchRun, outcomes_dataset
     batch = [BatchRun({}, sc, o) for sc, o in zip(scenarios, outcomes)]
     keep = None
     if signals is not None:
         logged = {k for o in outcomes for k in o.result.signals}
         keep = [s for s in signals if s in logged]
     return outcomes_dataset(batch, signals=keep)
+
+
+def _run_chunk(scenarios: Sequence[Any], block_outputs: bool, signals: Sequence[str] | None, workers: int | None):
+    """Simulate one chunk (in whatever process the scheduler chose): its Dataset along ``run``.
+    Ctrl-C raises :class:`ChunkInterrupted` with the Dataset of the cells that had finished."""
+    from .batch import BatchInterrupted, run_cells
+    try:
+        outcomes = run_cells(list(scenarios), block_outputs=block_outputs, workers=workers)
+    except BatchInterrupted as exc:
+        pos = sorted(exc.finished)
+        ds = _chunk_dataset([scenarios[p] for p in pos], [exc.finished[p] for p in pos], signals) if pos else None
+        raise ChunkInterrupted(ds, pos) from None
+    return _chunk_dataset(scenarios, outcomes, signals)
 
 
 def _chunks(items: list[int], size: int) -> list[list[int]]:
@@ -138,6 +162,54 @@ def _read_store(store: Path) -> dict[str, tuple[Any, int]]:
         for i, h in enumerate(ds["cell_hash"].values):
             found.setdefault(str(h), (ds, i))
     return found
+
+
+def stored_cells(store: Path) -> int:
+    """How many distinct cells the readable chunks of ``store`` hold."""
+    return len(_read_store(Path(store))) if Path(store).is_dir() else 0
+
+
+def clear_batch_outputs(out_dir: Path, names: Sequence[str]) -> None:
+    """Remove ``summary.json`` and the result files ``names`` (files or directories) of an earlier
+    command from ``out_dir`` before a batched command starts, so that an interrupted or killed
+    run never leaves the old results beside its own (symlinks are removed, never followed; the
+    finished chunks in ``chunks/`` are kept: they are what a resumed run reuses)."""
+    from .io import TMP_PREFIX
+    out_dir = Path(out_dir)
+    for name in ["summary.json", *names]:
+        path = out_dir / name
+        with contextlib.suppress(OSError):
+            if path.is_symlink() or path.is_file():
+                path.unlink()
+            elif path.is_dir():
+                shutil.rmtree(path)
+    with contextlib.suppress(OSError):
+        for path in out_dir.glob(f"{TMP_PREFIX}*"):
+            if path.is_symlink() or path.is_file():
+                path.unlink()
+
+
+@contextlib.contextmanager
+def interrupted_summary(out_dir: Path, *, scenario: str, total: int, config: dict[str, Any],
+                        store: Path | None = None, what: str = "cells") -> Iterator[None]:
+    """On Ctrl-C inside the block: ``summary.json`` with status "interrupted" (how many of the
+    ``total`` cells finished and are kept in ``store``), then ``KeyboardInterrupt`` again, with
+    that one line as its message (the command line prints it and exits with 130)."""
+    try:
+        yield
+    except KeyboardInterrupt:
+        from .io import write_summary
+        from .runner import _sigint_deferred
+        with _sigint_deferred():
+            kept = stored_cells(store) if store is not None else 0
+            where = (f"{kept} of {total} {what} finished and are kept in {Path(store).name}/: run the same command "
+                     "again to resume (--fresh starts over)") if store is not None else \
+                f"the {what} computed so far are lost ({total} in all)"
+            message = f"interrupted (Ctrl-C); {where}"
+            write_summary(out_dir, scenario=scenario, status="interrupted", message=message,
+                          metrics={"finished_cells": kept, "total_cells": total}, config=config,
+                          extra={"files": []})
+        raise KeyboardInterrupt(f"{message}; outputs in {out_dir}/ (summary.json: status \"interrupted\")") from None
 
 
 def _write_chunk(store: Path, ds) -> Path:
@@ -203,7 +275,8 @@ def _close_clients() -> None:
 def run_dataset(scenarios: Sequence[Any], *, store: Path | None = None, signals: Sequence[str] | None = None,
                 block_outputs: bool = True, labels: Sequence[dict[str, Any]] | None = None,
                 desc: str = "runs", on_chunk: Callable[[int, int], None] | None = None,
-                settings: Execution | None = None, show: bool | None = None):
+                settings: Execution | None = None, show: bool | None = None, bar=None,
+                default_chunk: int | None = None):
     """Simulate validated scenarios by chunks on the scheduler in force; their Dataset along ``run``.
 
     Parameters
@@ -223,6 +296,16 @@ def run_dataset(scenarios: Sequence[Any], *, store: Path | None = None, signals:
         Default :func:`current`.
     show : bool, optional
         Draw the progress bar (default: on a terminal unless quiet, :mod:`uwsnake.progress`).
+    bar : uwsnake.progress.Progress, optional
+        Count the cells on this bar (of a command that runs several batches) instead of a bar
+        of its own.
+    default_chunk : int, optional
+        Cells per chunk of the threads scheduler when ``--chunk-size`` is not given (a study
+        runs each phase as one chunk: no core waits at a chunk's end).
+
+    Ctrl-C (``KeyboardInterrupt``) keeps every cell that had finished: with a ``store``, the
+    finished cells of the chunk in flight are written as a chunk of their own before the
+    ``KeyboardInterrupt`` is raised again, so running the same cells again resumes after them.
 
     Returns
     -------
@@ -252,7 +335,7 @@ def run_dataset(scenarios: Sequence[Any], *, store: Path | None = None, signals:
             first.setdefault(h, i)                  # each distinct cell runs once
     todo = list(first.values())
     cpus = os.cpu_count() or 1
-    with progress(total=n, desc=desc, show=show) as bar:
+    with (contextlib.nullcontext(bar) if bar is not None else progress(total=n, desc=desc, show=show)) as bar:
         bar.update(sum(1 for h in hashes if h in done))
         counts: dict[str, int] = {}
         for h in hashes:
@@ -270,9 +353,15 @@ def run_dataset(scenarios: Sequence[Any], *, store: Path | None = None, signals:
 
         if todo:
             if scheduler == "threads":
-                size = ex.chunk_size or _default_chunk(len(todo), 1, store is not None)
+                size = ex.chunk_size or default_chunk or _default_chunk(len(todo), 1, store is not None)
                 for idx in _chunks(todo, size):
-                    keep(_run_chunk([scenarios[i] for i in idx], block_outputs, signals, None), idx)
+                    try:
+                        ds = _run_chunk([scenarios[i] for i in idx], block_outputs, signals, None)
+                    except ChunkInterrupted as exc:        # keep the cells of the chunk that finished
+                        if exc.dataset is not None:
+                            keep(exc.dataset, [idx[p] for p in exc.positions])
+                        raise KeyboardInterrupt from None
+                    keep(ds, idx)
             elif scheduler == "processes":
                 from concurrent.futures import ProcessPoolExecutor, as_completed
                 size = ex.chunk_size or _default_chunk(len(todo), cpus, store is not None)
@@ -283,6 +372,14 @@ def run_dataset(scenarios: Sequence[Any], *, store: Path | None = None, signals:
                     try:
                         for fut in as_completed(futs):
                             keep(fut.result(), futs[fut])
+                    except KeyboardInterrupt:             # keep what the workers finish meanwhile
+                        for f in futs:
+                            f.cancel()
+                        pool.shutdown(wait=True)
+                        for f, idx in futs.items():
+                            if f.done() and not f.cancelled() and f.exception() is None and hashes[idx[0]] not in done:
+                                keep(f.result(), idx)
+                        raise
                     except BaseException:
                         for f in futs:
                             f.cancel()

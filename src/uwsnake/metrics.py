@@ -10,7 +10,7 @@ from scipy.integrate import trapezoid
 from .sim.simulate import Result
 
 __all__ = ["time_average", "run_metrics", "path_following_metrics", "vhc_metrics", "set_based_metrics",
-           "detection_metrics", "METRIC_UNITS", "metric_unit"]
+           "detection_metrics", "power_metrics", "METRIC_UNITS", "metric_unit"]
 
 #: SI unit of the metrics that are not named after a logged signal (``{j}``: the joint coordinate's
 #: unit, rad or m). Other metrics take the unit of the signal they summarise (:func:`metric_unit`).
@@ -24,6 +24,8 @@ METRIC_UNITS: dict[str, str] = {
     "switch_times": "s", "time_in_avoidance": "s", "speed_error_final": "m/s", "speed_error_tail_max": "m/s",
     "current_estimate_final": "m/s", "current_estimate_error_final": "m/s",
     "detections": "1", "track_error_at_min_clearance": "m", "track_error_final": "m",
+    # the cost of the gait (run_metrics): joint power and distance through the water per energy
+    "mean_joint_power": "W", "speed_per_power": "m/J",
     # a varying current (uwsnake.currents.current_tracking_metrics)
     "current_rate_max": "m/s^2", "current_estimate_bound": "m/s", "current_tracking_from": "s",
 }
@@ -102,8 +104,27 @@ def run_metrics(result: Result, *, average_from: float, n_joints: int) -> dict[s
         err = np.column_stack([result[f"phi_{i}"] - result[f"phi_ref_{i}"] for i in range(1, n_joints + 1)])
         mask = t >= average_from
         m["joint_error_rms"] = float(np.sqrt(np.mean(err[mask] ** 2))) if mask.any() else float("nan")
+    if "u_1" in result.signals and "phi_dot_1" in result.signals:
+        m.update(power_metrics(result, average_from=average_from, n_joints=n_joints,
+                               mean_speed_rel=m["mean_speed_rel"]))
     m["rhs_evaluations"] = result.n_rhs
     return m
+
+
+def power_metrics(result: Result, *, average_from: float, n_joints: int, mean_speed_rel: float) -> dict[str, float]:
+    """The cost of a gait: ``mean_joint_power`` (W), the time mean over ``[average_from, end]`` of
+    the power the joint actuators deliver, ``P = Σ_i |u_i φ̇_i|`` — the joint-torque term ``uᵀφ̇``
+    of the power balance dT/dt = uᵀφ̇ + Σ f_D,i·v_i + τ_Rᵀθ̇ of (2.18) (joint torque N·m times
+    joint rate rad/s; on the control-oriented model (2.33) joint force N times joint velocity m/s),
+    each joint counted positive whichever its sign, since a joint motor does not recover energy
+    (the same cost as the environments' reward, docs/envs.md) — and ``speed_per_power`` (m/J),
+    ``mean_speed_rel / mean_joint_power``: the distance swum through the water per joule."""
+    P = np.zeros_like(result.t, dtype=float)
+    for i in range(1, n_joints + 1):
+        P += np.abs(np.asarray(result[f"u_{i}"], dtype=float) * np.asarray(result[f"phi_dot_{i}"], dtype=float))
+    power = time_average(result.t, P, average_from)
+    return {"mean_joint_power": power,
+            "speed_per_power": mean_speed_rel / power if power > 0 and math.isfinite(power) else float("nan")}
 
 
 def path_following_metrics(result: Result, *, path_angle: float, current, settle_fraction: float = 0.25,

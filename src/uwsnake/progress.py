@@ -84,6 +84,11 @@ class Progress:
         if self._bar is not None:
             self._bar.set_postfix_str(text, refresh=False)
 
+    def write(self, text: str) -> None:
+        """A line of text above the bar (nothing when the bar is not drawn)."""
+        if self._bar is not None:
+            self._bar.write(text, file=self._bar.fp)
+
     def close(self) -> None:
         if self._bar is not None:
             self._bar.close()

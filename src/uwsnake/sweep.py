@@ -95,17 +95,14 @@ def run_sweep(data: Mapping[str, Any], name: str, params: list[tuple[str, list[A
         raise ScenarioError("--param: give one or two parameters to sweep")
     grid = sweep_points(params)
     scenarios = [_point(data, name, g) for g in grid]                   # validates every point first
+    from .engine import clear_batch_outputs, interrupted_summary
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    try:
+    clear_batch_outputs(out_dir, ["sweep.csv", "sweep.nc", "sweep.png"])
+    with interrupted_summary(out_dir, scenario=name, total=len(scenarios), store=out_dir / "chunks",
+                             config={"parameters": [{"key": k, "values": v} for k, v in params]}):
         ds = run_dataset(scenarios, store=out_dir / "chunks", signals=[], labels=[dict(g) for g in grid],
                          desc=f"{name}: sweep")
-    except KeyboardInterrupt:
-        write_summary(out_dir, scenario=name, status="interrupted",
-                      message="interrupted; the finished chunks are in chunks/: run the same command again to "
-                              "resume (--fresh starts over)", metrics={},
-                      config={"parameters": [{"key": k, "values": v} for k, v in params]}, extra={"files": []})
-        raise
     metric_names = [v for v in ds.data_vars if ds[v].dims == ("run",) and v not in RESULT_VARS]
     rows = []
     for r, g in enumerate(grid):

@@ -150,6 +150,8 @@ def run_gait_map(data: Mapping[str, Any], name: str, x: Axis, y: Axis, out_dir: 
     messages: list[str] = []
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
+    from ..engine import clear_batch_outputs, interrupted_summary
+    clear_batch_outputs(out_dir, ["gait_map.csv", "gait_map.nc", "gait_map.png"])
     if simulate:
         from ..engine import run_dataset
         cells, where = [], []
@@ -160,8 +162,11 @@ def run_gait_map(data: Mapping[str, Any], name: str, x: Axis, y: Axis, out_dir: 
                     cells.append(_scenario_for(data, base, {x.name: xv, y.name: yv}, model))
                     where.append((i, j, model))
         # batched by chunks on the scheduler in force, finished chunks kept in chunks/ (resume)
-        ds = run_dataset(cells, store=out_dir / "chunks", signals=[], block_outputs=False,
-                         desc=f"{name}: gait map")
+        with interrupted_summary(out_dir, scenario=name, total=len(cells), store=out_dir / "chunks",
+                                 config={"x": {"name": x.name, "values": list(x.values)},
+                                         "y": {"name": y.name, "values": list(y.values)}, "simulate": True}):
+            ds = run_dataset(cells, store=out_dir / "chunks", signals=[], block_outputs=False,
+                             desc=f"{name}: gait map")
         for r, (i, j, model) in enumerate(where):
             # the time mean over [average_from, duration] of v_t,rel (control-oriented) or of the
             # relative speed |p_dot - v_c| (complex), as in Section 2.5.3

@@ -29,11 +29,15 @@ from typing import Callable, Sequence
 import numpy as np
 
 __all__ = ["Guard", "loop_guards", "guard_array", "check_guards", "guard_message", "evaluation_budget",
-           "run_watched", "STOP_INTERRUPT", "STOP_WALL_TIME", "EVALUATIONS_PER_SECOND", "EVALUATIONS_BASE"]
+           "run_watched", "STOP_INTERRUPT", "STOP_WALL_TIME", "EVALUATIONS_PER_SECOND", "EVALUATIONS_BASE",
+           "STOP_ALL"]
 
 #: ctl[0] values: why the caller asked a compiled integrator to stop
 STOP_INTERRUPT = 1.0
 STOP_WALL_TIME = 2.0
+#: Set by an interrupted batch (:func:`uwsnake.batch.run_cells`): every compiled run still going in
+#: any thread stops at its next accepted step as if Ctrl-C had reached it (status "interrupted").
+STOP_ALL = threading.Event()
 
 #: the scaled evaluation budget: base + per simulated second + per segment (see evaluation_budget)
 EVALUATIONS_BASE = 200_000
@@ -170,6 +174,8 @@ def run_watched(fn: Callable[[], int], ctl: np.ndarray, max_wall_time: float, *,
                 raise
             ctl[0] = STOP_INTERRUPT
             continue
+        if STOP_ALL.is_set() and ctl[0] == 0.0:
+            ctl[0] = STOP_INTERRUPT
         if on_wait is not None:
             on_wait()
         if began is None and ctl[1] != 0.0:

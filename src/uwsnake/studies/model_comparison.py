@@ -18,7 +18,7 @@ Decisions where the text is silent (documented in docs/model-comparison.md):
 from __future__ import annotations
 
 import math
-import sys
+import os
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Mapping
@@ -156,13 +156,15 @@ def _row(args, sc, ds, r: int) -> dict[str, Any]:
     }
 
 
-def _map(jobs: int, tasks: list, report: Callable[[dict], None]) -> list[dict]:
+def _map(jobs: int, tasks: list, report: Callable[[dict], None], *, store: Path | None = None, bar=None) -> list[dict]:
     """Every run of ``tasks`` in batched compiled calls on the scheduler in force
-    (:func:`uwsnake.engine.run_dataset`: all cores busy locally, or chunks on a Dask cluster);
-    ``jobs`` is kept for the command line."""
+    (:func:`uwsnake.engine.run_dataset`: all cores busy locally, or chunks on a Dask cluster), as
+    one chunk kept in ``store`` (a Ctrl-C keeps the runs that finished: a re-run resumes after
+    them); ``jobs`` is kept for the command line."""
     from ..engine import run_dataset
     scenarios = [t[0].run_dict(*t[1:]) for t in tasks]
-    ds = run_dataset(scenarios, signals=list(_ROW_SIGNALS), block_outputs=False, desc=f"{tasks[0][0].name}")
+    ds = run_dataset(scenarios, signals=list(_ROW_SIGNALS), block_outputs=False, desc=f"{tasks[0][0].name}",
+                     store=store, bar=bar, default_chunk=len(scenarios))
     rows = []
     for r, (task, sc) in enumerate(zip(tasks, scenarios)):
         rows.append(_row(task, sc, ds, r))
@@ -173,38 +175,47 @@ def _map(jobs: int, tasks: list, report: Callable[[dict], None]) -> list[dict]:
 def run_model_comparison(data: Mapping[str, Any], out_dir: Path, *, jobs: int = 1, verbose: bool | None = None) -> int:
     """Run the study and write summary.json, speeds.csv, speeds.md and figures/.
 
-    Returns the exit status: 0 when every run succeeded, 1 otherwise (files are written anyway).
+    The runs of each phase are kept in ``out_dir/chunks`` as they finish (Ctrl-C keeps those that
+    finished, with a summary "interrupted"; running the same command again resumes). Returns the
+    exit status: 0 when every run succeeded, 1 otherwise (files are written anyway).
     """
+    from ..engine import clear_batch_outputs, interrupted_summary
+    from ..progress import enabled, progress
     study = ComparisonStudy.from_dict(data)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    verbose = sys.stderr.isatty() if verbose is None else verbose
+    clear_batch_outputs(out_dir, ["speeds.csv", "speeds.md", "figures", "report.html"])
+    verbose = enabled() if verbose is None else verbose
     total = len(study.cases) * len(study.gaits) * len(MODELS) * 2
     done = [0]
+    store = out_dir / "chunks"
 
-    def report(row):
-        done[0] += 1
-        if verbose:
-            cur = "current" if any(row["current"]) else "still water"
-            print(f"[{done[0]:>2}/{total}] case {row['case']} {row['gait']:<18} {row['model']:<16} {cur:<11} "
-                  f"v = {100 * row['mean_speed']:.3f} cm/s {row['status']}", file=sys.stderr, flush=True)
+    with progress(total=total, desc=study.name) as bar, \
+            interrupted_summary(out_dir, scenario=study.name, total=total, store=store, config=study.config(),
+                                what="runs"):
+        def report(row):
+            done[0] += 1
+            if verbose:
+                cur = "current" if any(row["current"]) else "still water"
+                bar.write(f"[{done[0]:>2}/{total}] case {row['case']} {row['gait']:<18} {row['model']:<16} "
+                          f"{cur:<11} v = {100 * row['mean_speed']:.3f} cm/s {row['status']}")
 
-    still = _map(jobs, [(study, c, g, m, (0.0, 0.0)) for c in study.cases for g in study.gaits for m in MODELS],
-                 report)
-    comp_speed = {(r["case"], r["gait"]): r["mean_speed"] for r in still if r["model"] == "complex"}
-    cd = study.current_direction
-    currents = {}
-    for key, v in comp_speed.items():
-        mag = study.current_ratio * (v if math.isfinite(v) else 0.0)
-        currents[key] = (mag * math.cos(cd), mag * math.sin(cd))
-    moving = _map(jobs, [(study, c, g, m, currents[(c, g)]) for c in study.cases for g in study.gaits
-                         for m in MODELS], report)
+        still = _map(jobs, [(study, c, g, m, (0.0, 0.0)) for c in study.cases for g in study.gaits
+                            for m in MODELS], report, store=store, bar=bar)
+        comp_speed = {(r["case"], r["gait"]): r["mean_speed"] for r in still if r["model"] == "complex"}
+        cd = study.current_direction
+        currents = {}
+        for key, v in comp_speed.items():
+            mag = study.current_ratio * (v if math.isfinite(v) else 0.0)
+            currents[key] = (mag * math.cos(cd), mag * math.sin(cd))
+        moving = _map(jobs, [(study, c, g, m, currents[(c, g)]) for c in study.cases for g in study.gaits
+                             for m in MODELS], report, store=store, bar=bar)
     rows = still + moving
     failed = [r for r in rows if r["status"] != "ok"]
     _write_tables(out_dir, study, rows)
     files = ["speeds.csv", "speeds.md"]
     if study.figures:
-        files += _write_figures(out_dir, study, moving)
+        files += _write_figures(out_dir, study, moving, jobs=jobs)
     status = "failed" if failed else "ok"
     message = "; ".join(f"case {r['case']} {r['gait']} {r['model']}: {r['message']}" for r in failed)
     metrics = {"runs": [{k: v for k, v in r.items() if k != "trajectory"} for r in rows],
@@ -251,24 +262,54 @@ def _write_tables(out_dir: Path, study: ComparisonStudy, rows: list[dict]) -> No
     (out_dir / "speeds.md").write_text("\n".join(lines) + "\n")
 
 
-def _write_figures(out_dir: Path, study: ComparisonStudy, rows: list[dict]) -> list[str]:
+def _figure_jobs(out_dir: Path, study: ComparisonStudy, rows: list[dict]) -> list[tuple[str, str, dict]]:
+    """(file name, title, {model label: trajectory}) of every figure of the study."""
+    jobs = []
+    for c in study.cases:
+        for gait in study.gaits:
+            runs = {r["model"].replace("_", "-"): r["trajectory"] for r in rows
+                    if r["case"] == c and r["gait"] == gait and len(r["trajectory"]["t"]) > 1}
+            if runs:
+                jobs.append((f"figures/case{c}-{gait.replace('_', '-')}.png",
+                             f"Case {c}, {gait.replace('_', ' ')}, with current", runs))
+    return jobs
+
+
+def _draw_figures(out_dir: Path, jobs: list[tuple[str, str, dict]]) -> list[str]:
+    """Draw and save the figures of ``jobs`` (in this process)."""
     from .. import plotting
     from ..sim.simulate import Result
     names = []
-    for c in study.cases:
-        for gait in study.gaits:
-            results = {}
-            for r in rows:
-                if r["case"] == c and r["gait"] == gait and len(r["trajectory"]["t"]) > 1:
-                    tr = r["trajectory"]
-                    res = Result(t=np.asarray(tr["t"]), states=np.zeros((len(tr["t"]), 0)), state_names=())
-                    res.signals = {k: np.asarray(v) for k, v in tr.items() if k != "t"}
-                    res.units = {"p_x": "m", "p_y": "m", "theta": "rad", "speed": "m/s"}
-                    results[r["model"].replace("_", "-")] = res
-            if not results:
-                continue
-            fig = plotting.comparison_figure(results, title=f"Case {c}, {gait.replace('_', ' ')}, with current")
-            name = f"figures/case{c}-{gait.replace('_', '-')}.png"
-            plotting.save_figure(fig, out_dir / name)
-            names.append(name)
+    for name, title, runs in jobs:
+        results = {}
+        for label, tr in runs.items():
+            res = Result(t=np.asarray(tr["t"]), states=np.zeros((len(tr["t"]), 0)), state_names=())
+            res.signals = {k: np.asarray(v) for k, v in tr.items() if k != "t"}
+            res.units = {"p_x": "m", "p_y": "m", "theta": "rad", "speed": "m/s"}
+            results[label] = res
+        plotting.save_figure(plotting.comparison_figure(results, title=title), out_dir / name)
+        names.append(name)
     return names
+
+
+def _write_figures(out_dir: Path, study: ComparisonStudy, rows: list[dict], *, jobs: int = 1) -> list[str]:
+    """The comparison figure of every case and gait (with current), Figs. 2.6–2.13.
+
+    Rendering them (Matplotlib, ~0.3 s each) takes longer than the 56 simulations, so with
+    ``jobs`` > 1 they are split over ``jobs`` processes forked from this one (which has Matplotlib
+    loaded already: no start-up cost); every file is the one this process would draw. Where
+    ``fork`` is not available they are drawn here."""
+    import multiprocessing as mp
+    todo = _figure_jobs(out_dir, study, rows)
+    n = max(1, min(jobs, len(todo), os.cpu_count() or 1))
+    if n == 1 or "fork" not in mp.get_all_start_methods():
+        return _draw_figures(out_dir, todo)
+    from concurrent.futures import ProcessPoolExecutor
+    from .. import plotting  # noqa: F401  (imported before the fork: the workers inherit it)
+    parts = [todo[k::n] for k in range(n)]
+    with ProcessPoolExecutor(n - 1, mp_context=mp.get_context("fork")) as pool:
+        futs = [pool.submit(_draw_figures, out_dir, part) for part in parts[1:]]
+        _draw_figures(out_dir, parts[0])                       # this process draws its share meanwhile
+        for f in futs:
+            f.result()
+    return [name for name, _, _ in todo]

@@ -45,6 +45,35 @@ def test_progress_counts_to_the_total_and_draws_only_when_shown():
         set_quiet(False)
 
 
+def test_every_batched_command_shows_progress_with_an_eta_on_a_terminal(tmp_path, monkeypatch):
+    """sweep, gait-map --simulate, a study (named after its file) and optimize each draw one bar on a terminal, counting
+    to their number of runs with the time left (tqdm's ``[elapsed<remaining]``)."""
+    import re
+    import sys
+
+    class Terminal(io.StringIO):
+        def isatty(self):
+            return True
+
+    monkeypatch.delenv("UWSNAKE_QUIET", raising=False)
+    study = tmp_path / "study.toml"
+    study.write_text('study = "model_comparison"\nduration = 4.0\noutput_step = 0.05\n[comparison]\n'
+                     'cases = [2]\ngaits = ["lateral_undulation"]\naverage_window = [1.0, 3.0]\n'
+                     'offset_windows = [[3.0, 3.5]]\nfigures = false\n')
+    commands = {"sweep": (["sweep", CO, "--param", "gait.frequency_deg_s=60:120:3", "--set", "duration=3"], 3),
+                "gait map": (["gait-map", CO, "--x", "amplitude=0.03,0.05", "--y", "phase_shift_deg=30,50",
+                              "--simulate", "--set", "duration=3", "--set", "metrics.average_from=1"], 8),
+                "study": (["run", str(study)], 4),
+                "optimize": (["optimize", CO, "--param", "gait.phase_shift_deg=20:60", "--set", "duration=3",
+                              "--budget", "8", "--popsize", "4"], 8)}
+    for label, (argv, n) in commands.items():
+        term = Terminal()
+        monkeypatch.setattr(sys, "stderr", term)
+        assert main([*argv, "--out", str(tmp_path / label.replace(" ", "-"))]) == 0, term.getvalue()
+        text = term.getvalue()
+        assert re.search(rf"{label}.*{n}/{n} \[\d\d:\d\d<\d\d:\d\d", text), (label, text)
+
+
 # ---------------------------------------------------------------- chunks and resume
 def test_an_interrupted_batch_resumes_from_its_chunks_and_equals_an_uninterrupted_one(tmp_path):
     """Chunks of 2 cells are written as they finish; Ctrl-C (KeyboardInterrupt from the chunk
@@ -99,6 +128,39 @@ def test_dask_cluster_gives_the_local_results():
             _close_clients()
     assert remote.attrs["scheduler"] == cluster.scheduler_address
     assert _results(remote).identical(_results(local))
+
+
+def test_dask_worker_processes_give_the_local_results(tmp_path, monkeypatch):
+    """Two worker processes (each imports uwsnake and loads the compiled loop from the cache the
+    environment names), the API and `uwsnake sweep --scheduler tcp://...`: the same Dataset as a
+    local run, bit for bit (each cell is one deterministic compiled integration)."""
+    distributed = pytest.importorskip("dask.distributed")
+    from uwsnake.engine import _close_clients
+    from uwsnake.sim.kernel import cache_dir
+    monkeypatch.setenv("UWSNAKE_CACHE_DIR", str(cache_dir()))   # the workers find the compiled loops
+    sweep = ["--quiet", "sweep", CO, "--param", "gait.frequency_deg_s=60:140:5", "--set", "duration=4"]
+    assert main([*sweep, "--out", str(tmp_path / "local")]) == 0
+    local = simulate_batch(CO, GRID, signals=["p_x"])
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None,
+                                  silence_logs=50) as cluster:
+        try:
+            remote = simulate_batch(CO, GRID, signals=["p_x"], scheduler=cluster.scheduler_address, chunk_size=2)
+            assert main([*sweep, "--scheduler", cluster.scheduler_address, "--chunk-size", "2",
+                         "--out", str(tmp_path / "remote")]) == 0
+            workers = {w["id"] for w in cluster.scheduler_info["workers"].values()}
+        finally:
+            _close_clients()
+    assert len(workers) == 2
+    assert remote.attrs["scheduler"] == cluster.scheduler_address
+    assert _results(remote).identical(_results(local))
+    import xarray as xr
+    grids = []
+    for d in ("local", "remote"):
+        with xr.open_dataset(tmp_path / d / "sweep.nc", engine="scipy") as ds:
+            grids.append(ds.drop_vars("wall_time_s").drop_attrs().load())
+    assert grids[0].identical(grids[1])
+    doc = json.loads((tmp_path / "remote" / "summary.json").read_text())
+    assert doc["config"]["scheduler"] == cluster.scheduler_address
 
 
 def test_bad_scheduler_is_one_line():

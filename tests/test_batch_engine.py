@@ -104,6 +104,27 @@ def test_an_interrupted_batch_resumes_from_its_chunks_and_equals_an_uninterrupte
     assert again.attrs["reused_cells"] == 0
 
 
+def test_chunks_written_only_on_interrupt_keep_what_finished(tmp_path):
+    """write_chunks="interrupted" (a study's phases): a batch that ends writes nothing; one that
+    Ctrl-C interrupts after its first chunk writes the finished cells, which a re-run reuses."""
+    from uwsnake.batch import _cell, _scenario_data
+    from uwsnake.engine import execution, run_dataset
+    name, data = _scenario_data(CO)
+    scenarios = [_cell(data, name, {"duration": 3.0, "gait.frequency_deg_s": f}) for f in (60.0, 80.0, 100.0)]
+    store = tmp_path / "chunks"
+    run_dataset(scenarios, store=store, signals=[], write_chunks="interrupted")
+    assert list(store.glob("*")) == []
+
+    def stop(done, total):
+        raise KeyboardInterrupt
+
+    with execution(chunk_size=2), pytest.raises(KeyboardInterrupt):
+        run_dataset(scenarios, store=store, signals=[], write_chunks="interrupted", on_chunk=stop)
+    assert len(list(store.glob("chunk-*.nc"))) == 1
+    again = run_dataset(scenarios, store=store, signals=[], write_chunks="interrupted")
+    assert again.attrs["reused_cells"] == 2
+
+
 def test_a_changed_cell_is_not_taken_from_the_store(tmp_path):
     """Cells are recognised by the hash of their resolved configuration: a sweep with one value
     changed reuses the unchanged cells only."""

@@ -44,7 +44,7 @@ import numpy as np
 from .scenarios.reader import ScenarioError
 
 __all__ = ["Execution", "execution", "current", "check_scheduler", "cell_hash", "run_dataset", "LOCAL_SCHEDULERS",
-           "clear_batch_outputs", "interrupted_summary", "stored_cells"]
+           "clear_batch_outputs", "interrupted_summary", "stored_cells", "write_chunk"]
 
 LOCAL_SCHEDULERS = ("threads", "processes", "dask")
 _ADDRESS_PREFIXES = ("tcp://", "tls://", "inproc://", "ucx://", "ws://", "wss://")
@@ -147,26 +147,36 @@ def _chunks(items: list[int], size: int) -> list[list[int]]:
     return [items[k:k + size] for k in range(0, len(items), size)]
 
 
-def _read_store(store: Path) -> dict[str, tuple[Any, int]]:
-    """cell hash -> (chunk Dataset, index) of every readable chunk in ``store``."""
+def _read_store(store: Path, wanted: set[str] | None = None) -> dict[str, tuple[Any, int]]:
+    """cell hash -> (chunk Dataset, index) of the cells in the readable chunks of ``store``; only
+    the hashes in ``wanted`` (default all), and only the chunks holding one of them are loaded."""
     import xarray as xr
     found: dict[str, tuple[Any, int]] = {}
     for f in sorted(store.glob("chunk-*.nc")):
         try:
             with xr.open_dataset(f, engine="scipy", decode_times=False, decode_timedelta=False) as ds:
+                if "cell_hash" not in ds:
+                    continue
+                hashes = [str(h) for h in ds["cell_hash"].values]
+                if wanted is not None and not any(h in wanted and h not in found for h in hashes):
+                    continue
                 ds = ds.load()
         except (OSError, ValueError, TypeError, KeyError):       # not ours or damaged: recomputed
             continue
-        if "cell_hash" not in ds:
-            continue
-        for i, h in enumerate(ds["cell_hash"].values):
-            found.setdefault(str(h), (ds, i))
+        for i, h in enumerate(hashes):
+            found.setdefault(h, (ds, i))
     return found
 
 
 def stored_cells(store: Path) -> int:
     """How many distinct cells the readable chunks of ``store`` hold."""
-    return len(_read_store(Path(store))) if Path(store).is_dir() else 0
+    import xarray as xr
+    cells: set[str] = set()
+    for f in sorted(Path(store).glob("chunk-*.nc")) if Path(store).is_dir() else []:
+        with contextlib.suppress(OSError, ValueError, TypeError, KeyError), \
+                xr.open_dataset(f, engine="scipy", decode_times=False, decode_timedelta=False) as ds:
+            cells.update(str(h) for h in ds["cell_hash"].values)
+    return len(cells)
 
 
 def clear_batch_outputs(out_dir: Path, names: Sequence[str]) -> None:
@@ -210,6 +220,12 @@ def interrupted_summary(out_dir: Path, *, scenario: str, total: int, config: dic
                           metrics={"finished_cells": kept, "total_cells": total}, config=config,
                           extra={"files": []})
         raise KeyboardInterrupt(f"{message}; outputs in {out_dir}/ (summary.json: status \"interrupted\")") from None
+
+
+def write_chunk(store: Path, ds) -> Path:
+    """Write a Dataset returned by :func:`run_dataset` (it holds ``cell_hash``) into ``store`` as a
+    chunk, so that a later run of the same cells reuses them."""
+    return _write_chunk(Path(store), ds.drop_vars([v for v in ds.coords if v != "time"], errors="ignore"))
 
 
 def _write_chunk(store: Path, ds) -> Path:
@@ -276,7 +292,7 @@ def run_dataset(scenarios: Sequence[Any], *, store: Path | None = None, signals:
                 block_outputs: bool = True, labels: Sequence[dict[str, Any]] | None = None,
                 desc: str = "runs", on_chunk: Callable[[int, int], None] | None = None,
                 settings: Execution | None = None, show: bool | None = None, bar=None,
-                default_chunk: int | None = None):
+                default_chunk: int | None = None, write_chunks: str = "each"):
     """Simulate validated scenarios by chunks on the scheduler in force; their Dataset along ``run``.
 
     Parameters
@@ -303,6 +319,11 @@ def run_dataset(scenarios: Sequence[Any], *, store: Path | None = None, signals:
         Cells per chunk of the threads scheduler when ``--chunk-size`` is not given (a study
         runs each phase as one chunk: no core waits at a chunk's end).
 
+    write_chunks : {"each", "interrupted"}
+        With a ``store``: write every chunk as it finishes (default), or only when the batch is
+        interrupted (a study, whose outputs are tables: the chunks of a finished phase would only
+        cost time).
+
     Ctrl-C (``KeyboardInterrupt``) keeps every cell that had finished: with a ``store``, the
     finished cells of the chunk in flight are written as a chunk of their own before the
     ``KeyboardInterrupt`` is raised again, so running the same cells again resumes after them.
@@ -320,6 +341,8 @@ def run_dataset(scenarios: Sequence[Any], *, store: Path | None = None, signals:
     n = len(scenarios)
     if n == 0:
         raise ValueError("run_dataset: no cells")
+    if write_chunks not in ("each", "interrupted"):
+        raise ValueError(f"write_chunks = {write_chunks!r}: must be 'each' or 'interrupted'")
     hashes = [cell_hash(sc, block_outputs=block_outputs, signals=signals) for sc in scenarios]
     done: dict[str, tuple[Any, int]] = {}
     if store is not None:
@@ -327,7 +350,7 @@ def run_dataset(scenarios: Sequence[Any], *, store: Path | None = None, signals:
         if ex.fresh and store.exists():
             shutil.rmtree(store)
         store.mkdir(parents=True, exist_ok=True)
-        done = _read_store(store)
+        done = _read_store(store, set(hashes))
     reused = sum(1 for h in set(hashes) if h in done)
     first: dict[str, int] = {}
     for i, h in enumerate(hashes):
@@ -341,63 +364,83 @@ def run_dataset(scenarios: Sequence[Any], *, store: Path | None = None, signals:
         for h in hashes:
             counts[h] = counts.get(h, 0) + 1
 
+        pending: list[Any] = []                   # computed here, not yet written (write_chunks="interrupted")
+
         def keep(ds, idx: list[int]) -> None:
             ds = _tag(ds, [hashes[i] for i in idx])
             if store is not None:
-                _write_chunk(store, ds)
+                if write_chunks == "each":
+                    _write_chunk(store, ds)
+                else:
+                    pending.append(ds)
             for r, i in enumerate(idx):
                 done[hashes[i]] = (ds, r)
             bar.update(sum(counts[hashes[i]] for i in idx))
             if on_chunk is not None:
                 on_chunk(bar.n, n)
 
-        if todo:
-            if scheduler == "threads":
-                size = ex.chunk_size or default_chunk or _default_chunk(len(todo), 1, store is not None)
-                for idx in _chunks(todo, size):
-                    try:
-                        ds = _run_chunk([scenarios[i] for i in idx], block_outputs, signals, None)
-                    except ChunkInterrupted as exc:        # keep the cells of the chunk that finished
-                        if exc.dataset is not None:
-                            keep(exc.dataset, [idx[p] for p in exc.positions])
-                        raise KeyboardInterrupt from None
-                    keep(ds, idx)
-            elif scheduler == "processes":
-                from concurrent.futures import ProcessPoolExecutor, as_completed
-                size = ex.chunk_size or _default_chunk(len(todo), cpus, store is not None)
-                chunks = _chunks(todo, size)
-                with ProcessPoolExecutor(min(cpus, len(chunks))) as pool:
-                    futs = {pool.submit(_run_chunk, [scenarios[i] for i in idx], block_outputs, signals, 1): idx
-                            for idx in chunks}
-                    try:
-                        for fut in as_completed(futs):
-                            keep(fut.result(), futs[fut])
-                    except KeyboardInterrupt:             # keep what the workers finish meanwhile
-                        for f in futs:
-                            f.cancel()
-                        pool.shutdown(wait=True)
-                        for f, idx in futs.items():
-                            if f.done() and not f.cancelled() and f.exception() is None and hashes[idx[0]] not in done:
-                                keep(f.result(), idx)
-                        raise
-                    except BaseException:
-                        for f in futs:
-                            f.cancel()
-                        raise
-            else:
-                with _dask_client(scheduler) as client:
-                    from dask.distributed import as_completed
-                    threads = sum(client.nthreads().values()) or cpus
-                    size = ex.chunk_size or _default_chunk(len(todo), threads, store is not None)
-                    futs = {client.submit(_run_chunk, [scenarios[i] for i in idx], block_outputs, signals, 1,
-                                          pure=False): idx for idx in _chunks(todo, size)}
-                    try:
-                        for fut in as_completed(list(futs)):
-                            keep(fut.result(), futs[fut])
-                    except BaseException:
-                        client.cancel(list(futs))
-                        raise
+        try:
+            _schedule(todo, scheduler, ex, store, scenarios, block_outputs, signals, default_chunk, cpus, keep,
+                      hashes, done)
+        except KeyboardInterrupt:
+            if pending:
+                from .runner import _sigint_deferred
+                with _sigint_deferred():
+                    for ds in pending:
+                        _write_chunk(store, ds)
+            raise
     return _assemble(scenarios, hashes, done, labels, reused, scheduler)
+
+
+def _schedule(todo, scheduler, ex, store, scenarios, block_outputs, signals, default_chunk, cpus, keep, hashes,
+              done) -> None:
+    """Run the cells ``todo`` by chunks on ``scheduler``; ``keep(ds, idx)`` each finished chunk."""
+    if todo:
+        if scheduler == "threads":
+            size = ex.chunk_size or default_chunk or _default_chunk(len(todo), 1, store is not None)
+            for idx in _chunks(todo, size):
+                try:
+                    ds = _run_chunk([scenarios[i] for i in idx], block_outputs, signals, None)
+                except ChunkInterrupted as exc:        # keep the cells of the chunk that finished
+                    if exc.dataset is not None:
+                        keep(exc.dataset, [idx[p] for p in exc.positions])
+                    raise KeyboardInterrupt from None
+                keep(ds, idx)
+        elif scheduler == "processes":
+            from concurrent.futures import ProcessPoolExecutor, as_completed
+            size = ex.chunk_size or _default_chunk(len(todo), cpus, store is not None)
+            chunks = _chunks(todo, size)
+            with ProcessPoolExecutor(min(cpus, len(chunks))) as pool:
+                futs = {pool.submit(_run_chunk, [scenarios[i] for i in idx], block_outputs, signals, 1): idx
+                        for idx in chunks}
+                try:
+                    for fut in as_completed(futs):
+                        keep(fut.result(), futs[fut])
+                except KeyboardInterrupt:             # keep what the workers finish meanwhile
+                    for f in futs:
+                        f.cancel()
+                    pool.shutdown(wait=True)
+                    for f, idx in futs.items():
+                        if f.done() and not f.cancelled() and f.exception() is None and hashes[idx[0]] not in done:
+                            keep(f.result(), idx)
+                    raise
+                except BaseException:
+                    for f in futs:
+                        f.cancel()
+                    raise
+        else:
+            with _dask_client(scheduler) as client:
+                from dask.distributed import as_completed
+                threads = sum(client.nthreads().values()) or cpus
+                size = ex.chunk_size or _default_chunk(len(todo), threads, store is not None)
+                futs = {client.submit(_run_chunk, [scenarios[i] for i in idx], block_outputs, signals, 1,
+                                      pure=False): idx for idx in _chunks(todo, size)}
+                try:
+                    for fut in as_completed(list(futs)):
+                        keep(fut.result(), futs[fut])
+                except BaseException:
+                    client.cancel(list(futs))
+                    raise
 
 
 def _assemble(scenarios, hashes, done, labels, reused, scheduler):

@@ -156,15 +156,21 @@ def _row(args, sc, ds, r: int) -> dict[str, Any]:
     }
 
 
-def _map(jobs: int, tasks: list, report: Callable[[dict], None], *, store: Path | None = None, bar=None) -> list[dict]:
+def _map(jobs: int, tasks: list, report: Callable[[dict], None], *, store: Path | None = None, bar=None,
+         kept: list | None = None) -> list[dict]:
     """Every run of ``tasks`` in batched compiled calls on the scheduler in force
     (:func:`uwsnake.engine.run_dataset`: all cores busy locally, or chunks on a Dask cluster), as
-    one chunk kept in ``store`` (a Ctrl-C keeps the runs that finished: a re-run resumes after
-    them); ``jobs`` is kept for the command line."""
-    from ..engine import run_dataset
+    one chunk; ``store`` receives the runs that finished when Ctrl-C interrupts (a re-run
+    resumes after them); the Dataset is appended to ``kept``. ``jobs`` is kept for the command
+    line."""
+    from ..engine import current, run_dataset
     scenarios = [t[0].run_dict(*t[1:]) for t in tasks]
+    # --chunk-size N: chunks of N runs, each written as it finishes (as a sweep's)
     ds = run_dataset(scenarios, signals=list(_ROW_SIGNALS), block_outputs=False, desc=f"{tasks[0][0].name}",
-                     store=store, bar=bar, default_chunk=len(scenarios))
+                     store=store, bar=bar, default_chunk=len(scenarios),
+                     write_chunks="each" if current().chunk_size else "interrupted")
+    if kept is not None:
+        kept.append(ds)
     rows = []
     for r, (task, sc) in enumerate(zip(tasks, scenarios)):
         rows.append(_row(task, sc, ds, r))
@@ -175,8 +181,10 @@ def _map(jobs: int, tasks: list, report: Callable[[dict], None], *, store: Path 
 def run_model_comparison(data: Mapping[str, Any], out_dir: Path, *, jobs: int = 1, verbose: bool | None = None) -> int:
     """Run the study and write summary.json, speeds.csv, speeds.md and figures/.
 
-    The runs of each phase are kept in ``out_dir/chunks`` as they finish (Ctrl-C keeps those that
-    finished, with a summary "interrupted"; running the same command again resumes). Returns the
+    Ctrl-C writes the runs that had finished to ``out_dir/chunks`` and a summary "interrupted";
+    running the same command again resumes after them. (A finished phase is not written: its
+    27 MB of signals would cost more time than they save; with ``--chunk-size`` every chunk is
+    written as it finishes.) Returns the
     exit status: 0 when every run succeeded, 1 otherwise (files are written anyway).
     """
     from ..engine import clear_batch_outputs, interrupted_summary
@@ -200,16 +208,24 @@ def run_model_comparison(data: Mapping[str, Any], out_dir: Path, *, jobs: int = 
                 bar.write(f"[{done[0]:>2}/{total}] case {row['case']} {row['gait']:<18} {row['model']:<16} "
                           f"{cur:<11} v = {100 * row['mean_speed']:.3f} cm/s {row['status']}")
 
+        phases: list = []
         still = _map(jobs, [(study, c, g, m, (0.0, 0.0)) for c in study.cases for g in study.gaits
-                            for m in MODELS], report, store=store, bar=bar)
+                            for m in MODELS], report, store=store, bar=bar, kept=phases)
         comp_speed = {(r["case"], r["gait"]): r["mean_speed"] for r in still if r["model"] == "complex"}
         cd = study.current_direction
         currents = {}
         for key, v in comp_speed.items():
             mag = study.current_ratio * (v if math.isfinite(v) else 0.0)
             currents[key] = (mag * math.cos(cd), mag * math.sin(cd))
-        moving = _map(jobs, [(study, c, g, m, currents[(c, g)]) for c in study.cases for g in study.gaits
-                             for m in MODELS], report, store=store, bar=bar)
+        try:
+            moving = _map(jobs, [(study, c, g, m, currents[(c, g)]) for c in study.cases for g in study.gaits
+                                 for m in MODELS], report, store=store, bar=bar)
+        except KeyboardInterrupt:                   # the still-water phase is kept too
+            from ..engine import write_chunk
+            from ..runner import _sigint_deferred
+            with _sigint_deferred():
+                write_chunk(store, phases[0])
+            raise
     rows = still + moving
     failed = [r for r in rows if r["status"] != "ok"]
     _write_tables(out_dir, study, rows)

@@ -2,8 +2,13 @@
 ``--set`` overrides always end in exit 2 with one line that names the key, never a traceback,
 and no path expression executes code.
 
-The bounded profile (derandomized, ~100 examples per family) runs in CI in well under a minute;
-``make fuzz`` runs many more examples (``UWSNAKE_FUZZ_EXAMPLES``, random seeds).
+The bounded profile (derandomized, 100-200 examples per family, 1,050 in all) runs in CI in well
+under a minute; ``make fuzz`` runs many more examples (``UWSNAKE_FUZZ_EXAMPLES``, random seeds).
+Three families are malformed by construction and must all end in exit 2 (wrong types 200,
+unknown keys 150, binary and non-UTF-8 files 150: the 500 cases of issue 15's "What must hold");
+the others (out-of-range numbers, broken syntax, path expressions, ``--set`` strings) may
+generate a valid input, so they assert exit 0 or 2, one line and no traceback. No case runs a
+simulation (``uwsnake show`` validates only), so none can take long.
 """
 
 from __future__ import annotations
@@ -180,7 +185,7 @@ def wrong_type_cases(draw):
 
 
 # ------------------------------------------------------------------ the properties
-@fuzz(150)
+@fuzz(200)
 @given(case=wrong_type_cases(), route=st.sampled_from(["file", "set"]))
 def test_wrong_type_for_any_key(case, route):
     name, path, bad = case
@@ -209,7 +214,7 @@ def test_out_of_range_numbers(case, value):
 _NEW_KEY = st.from_regex(r"[a-z][a-z0-9_]{0,10}", fullmatch=True)
 
 
-@fuzz(100)
+@fuzz(150)
 @given(table=st.sampled_from(_TABLES + [(n, ()) for n in _RUNS]), key=_NEW_KEY, value=_number)
 def test_unknown_keys(table, key, value):
     name, tpath = table
@@ -235,7 +240,7 @@ def test_broken_syntax(name, cut, length, insert):
     _check_clean(code, lines, argv)
 
 
-@fuzz(100)
+@fuzz(150)
 @given(name=st.sampled_from(sorted(_TEXTS)), junk=st.binary(min_size=1, max_size=64), at=st.integers(0, 4000),
        encoding=st.sampled_from(["bytes", "utf-16", "utf-32", "latin-1", "nul"]))
 def test_binary_and_non_utf8_files(name, junk, at, encoding):

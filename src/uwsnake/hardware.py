@@ -373,6 +373,10 @@ class ServoJoints(KernelBlock):
                       outputs=servo_outputs)
 
 
+#: Most sensor periods the finite-difference velocity estimator spans (each is a discrete state).
+MAX_DIFFERENCE_SAMPLES = 10_000
+
+
 class SampledSensors(KernelBlock):
     """Motion-capture-like measurements at a fixed rate, with estimated velocities.
 
@@ -463,7 +467,11 @@ class SampledSensors(KernelBlock):
             raise ValueError(f"hardware.sensor_period = {period!r}: must be a finite number > 0 (s)")
         if velocity not in VELOCITY_ESTIMATORS:
             raise ValueError(f"hardware.velocity_estimator = {velocity!r}: must be one of {', '.join(VELOCITY_ESTIMATORS)}")
-        m = int(round(interval / period))
+        m = int(round(interval / period)) if math.isfinite(interval) and interval > 0 else 0
+        if velocity == "finite_difference" and m > MAX_DIFFERENCE_SAMPLES:
+            raise ValueError(f"hardware.difference_interval = {interval!r}: spans {m:.3g} sensor periods of "
+                             f"{period:g} s, more than {MAX_DIFFERENCE_SAMPLES} (the estimator keeps one sample "
+                             "per period)")
         if velocity == "finite_difference" and (m < 1 or abs(m * period - interval) > 1e-9 * max(1.0, interval)):
             raise ValueError(f"hardware.difference_interval = {interval!r}: must be a positive multiple of the sensor "
                              f"period {period:g} s")

@@ -300,6 +300,10 @@ class RunScenario:
                         ("hardware.sensor_period", hardware.sensor_period)]
         for key, period in periods:
             check_sample_period(key, period, duration)
+        if hardware is not None and hardware.enabled and hardware.velocity_estimator == "finite_difference" \
+                and hardware.difference_interval > duration:
+            raise ScenarioError(f"hardware.difference_interval = {hardware.difference_interval:g}: must be <= "
+                                f"duration = {duration:g} (the velocity estimate would never use a real sample)")
 
         met = top.table("metrics")
         average_from = met.number("average_from", min(10.0, 0.25 * duration), ge=0)

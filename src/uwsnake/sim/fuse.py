@@ -42,7 +42,8 @@ import numpy as np
 from scipy.integrate import RK45
 
 from .blocks import ClosedLoop
-from .guards import STOP_INTERRUPT, evaluation_budget, guard_array, guard_message, loop_guards, run_watched
+from .guards import (STOP_INTERRUPT, STOP_PACE, evaluation_budget, guard_array, guard_message, loop_guards,
+                     pace_exceeded, pace_message, run_watched)
 from .kernel import (KernelBlock, NUMBA_AVAILABLE, compile_source, function_reference, package_fingerprint,
                      shape_size)
 
@@ -677,10 +678,16 @@ class FusedLoop:
                              float(solver.max_step), max_rhs, info, y_last, ctl, garr)
         try:
             span = float(t_final - t_start)
-            watch = None if progress is None or span <= 0 else (lambda: progress((info[1] - t_start) / span))
+            def watch():                       # from the waiting thread, every 50 ms at most
+                if progress is not None and span > 0:
+                    progress((info[1] - t_start) / span)
+                if ctl[0] == 0.0 and pace_exceeded(info, t_start, t_final, max_rhs):
+                    ctl[0] = STOP_PACE         # cannot finish within its budget: stop now
             code, _ = run_watched(run, ctl, float(solver.max_wall_time), on_wait=watch)
         except Exception as exc:               # a kernel raised (an input outside its domain)
             code, error = -1, f"{type(exc).__name__}: {exc}"
+        if code == 5 and ctl[0] == STOP_PACE:
+            error = pace_message(solver, float(info[1]), int(info[2]), max_rhs, float(t_start), float(t_final))
         return self._result(code, info, y_last, error, t_grid, X, Z, method, solver,
                             stop=ctl[0], guards=guards, max_rhs=max_rhs)
 
@@ -694,6 +701,8 @@ class FusedLoop:
         status = "ok" if code == 0 else "failed"
         if code == 5 and stop == STOP_INTERRUPT:
             status, message = "interrupted", f"interrupted (Ctrl-C) at t = {t_reached:.6g} s"
+        elif code == 5 and stop == STOP_PACE:
+            message = error
         elif code == 5:
             message = _wall_time_message(solver, t_reached)
         elif code == 6:

@@ -16,6 +16,10 @@
   the number of right-hand-side evaluations allowed grows with the horizon, the number of
   integration segments (restarts at sample instants) and the number of states (Jacobian
   columns), so that a run that crawls stops after seconds of wall time whatever its size.
+  A compiled run whose pace so far would need more than :data:`PACE_MARGIN` times its budget
+  is stopped as soon as it has used :data:`PACE_MIN_FRACTION` of it (:func:`pace_exceeded`,
+  checked by the waiting thread): it could not finish, and waiting for the whole budget took
+  a minute of wall time on the hardware-like loops.
 """
 
 from __future__ import annotations
@@ -29,11 +33,13 @@ from typing import Callable, Sequence
 import numpy as np
 
 __all__ = ["Guard", "loop_guards", "guard_array", "check_guards", "guard_message", "evaluation_budget",
-           "run_watched", "STOP_INTERRUPT", "STOP_WALL_TIME", "EVALUATIONS_PER_SECOND", "EVALUATIONS_BASE"]
+           "run_watched", "STOP_INTERRUPT", "STOP_WALL_TIME", "STOP_PACE", "EVALUATIONS_PER_SECOND", "EVALUATIONS_BASE",
+           "pace_exceeded", "pace_message"]
 
 #: ctl[0] values: why the caller asked a compiled integrator to stop
 STOP_INTERRUPT = 1.0
 STOP_WALL_TIME = 2.0
+STOP_PACE = 3.0
 
 #: the scaled evaluation budget: base + per simulated second + per segment (see evaluation_budget)
 EVALUATIONS_BASE = 200_000
@@ -132,6 +138,36 @@ def evaluation_budget(solver, *, duration: float, n_segments: int, n_states: int
         return int(solver.max_evaluations)
     return int(EVALUATIONS_BASE + EVALUATIONS_PER_SECOND * max(duration, 0.0)
                + max(n_segments, 1) * (EVALUATIONS_PER_SEGMENT + 2 * n_states))
+
+
+#: the pace check: once this fraction of the evaluation budget is used, a run on a pace to need
+#: more than PACE_MARGIN budgets is stopped (healthy runs use 10-300 times less than one budget)
+PACE_MIN_FRACTION = 0.05
+PACE_MARGIN = 4.0
+
+
+def pace_exceeded(info, t_start: float, t_final: float, max_rhs: int) -> bool:
+    """Whether a compiled run (``info = [filled, t reached, n_rhs, status]``) that has used at
+    least :data:`PACE_MIN_FRACTION` of its budget ``max_rhs`` would need, at its pace so far,
+    more than :data:`PACE_MARGIN` budgets to reach ``t_final``."""
+    used = float(info[2]) / max(max_rhs, 1)
+    if used < PACE_MIN_FRACTION or not t_final > t_start:
+        return False
+    done = (float(info[1]) - t_start) / (t_final - t_start)
+    return used > PACE_MARGIN * done
+
+
+def pace_message(solver, t: float, n_rhs: int, max_rhs: int, t_start: float, t_final: float) -> str:
+    """The message of a run :func:`pace_exceeded` stopped: the time, the pace, the projection."""
+    done = max(t - t_start, 0.0)
+    need = n_rhs * (t_final - t_start) / done if done > 0 else math.inf
+    what = ("solver.max_evaluations" if solver.max_evaluations is not None else
+            "the budget scaled with the horizon and the restarts; solver.max_evaluations sets another")
+    return (f"solver {solver.method} stopped at t = {t:.6g} s after {n_rhs} evaluations, "
+            f"{done / max(n_rhs, 1):.2g} s of simulated time per evaluation: at this pace the run would need "
+            f"about {need:.2g} evaluations, more than {PACE_MARGIN:g} times its budget of {max_rhs} ({what}); "
+            "its steps became so small that the run cannot finish (a stiff loop: try method = \"BDF\"; or gains, "
+            "rates or sample periods far out of range: check the parameters)")
 
 
 def run_watched(fn: Callable[[], int], ctl: np.ndarray, max_wall_time: float, *,

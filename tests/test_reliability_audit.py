@@ -27,7 +27,7 @@ def test_difference_interval_beyond_the_run_is_one_line(capsys):
     """``hardware.difference_interval = 1e9`` sized a buffer of 1e10 discrete states and never
     returned; it is now refused before any simulation (CLI) or construction (Python API)."""
     _one_line(capsys, ["show", "ilos-experiment-lateral", "--set", "hardware.difference_interval=1e9"],
-              "hardware.difference_interval = 1e+09: must be <= duration = 200")
+              "hardware.difference_interval = 1e+09: spans 1e+10 sensor periods of 0.1 s, more than 10000")
     from uwsnake.hardware import MAX_DIFFERENCE_SAMPLES, SampledSensors
     from uwsnake.models import ComplexModel
     from uwsnake.params import PRESETS

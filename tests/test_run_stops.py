@@ -110,19 +110,24 @@ def test_max_wall_time_stops_a_run_with_what_it_computed(backend):
 
 def test_evaluation_budget_scales_with_the_horizon():
     """A stiff joint loop (k_d = 10^6: a mode near −10^6 1/s) makes RK45 crawl: the run stops
-    after the budget of its horizon, which grows with the duration; a fixed budget is named."""
-    out = {}
+    within the budget of its horizon, which grows with the duration (at the budget, or earlier,
+    once its pace shows it cannot finish: sim/guards.py ``pace_exceeded``, polled by the waiting
+    thread, so the exact count varies); a fixed budget is named."""
+    budgets = []
     for duration in (1.0, 10.0):
         sc, loop = _loop(duration=duration, joint_control={"kd": 1e6})
         res = simulate(loop, duration, output_step=0.05, solver=sc.solver)
         budget = evaluation_budget(sc.solver, duration=duration, n_segments=1, n_states=len(loop.state_names))
-        assert res.status == "failed" and f"after {budget} evaluations (the budget scaled" in res.message
-        assert budget < res.n_rhs <= budget + 7
-        out[duration] = float(re.search(r"at t = (\S+) s", res.message)[1])
-    assert out[1.0] < out[10.0] < 10.0
+        assert res.status == "failed", res.message
+        assert (f"after {budget} evaluations (the budget scaled" in res.message
+                or f"times its budget of {budget} (the budget scaled" in res.message), res.message
+        assert res.n_rhs <= budget + 7
+        assert float(re.search(r"at t = (\S+) s", res.message)[1]) < duration
+        budgets.append(budget)
+    assert budgets[0] < budgets[1]
     sc, loop = _loop(joint_control={"kd": 1e6}, solver={"max_evaluations": 5000})
     res = simulate(loop, sc.duration, output_step=0.05, solver=sc.solver)
-    assert "solver.max_evaluations = 5000" in res.message and res.n_rhs <= 5007
+    assert "solver.max_evaluations" in res.message and "5000" in res.message and res.n_rhs <= 5007
 
 
 def test_solver_limits_are_read_and_checked(capsys):

@@ -300,10 +300,13 @@ class RunScenario:
                         ("hardware.sensor_period", hardware.sensor_period)]
         for key, period in periods:
             check_sample_period(key, period, duration)
-        if hardware is not None and hardware.enabled and hardware.velocity_estimator == "finite_difference" \
-                and hardware.difference_interval > duration:
-            raise ScenarioError(f"hardware.difference_interval = {hardware.difference_interval:g}: must be <= "
-                                f"duration = {duration:g} (the velocity estimate would never use a real sample)")
+        if hardware is not None and hardware.enabled and hardware.velocity_estimator == "finite_difference":
+            from ..hardware import MAX_DIFFERENCE_SAMPLES
+            span = hardware.difference_interval / hardware.sensor_period
+            if span > MAX_DIFFERENCE_SAMPLES:            # each sample in the interval is a discrete state
+                raise ScenarioError(f"hardware.difference_interval = {hardware.difference_interval:g}: spans "
+                                    f"{span:.3g} sensor periods of {hardware.sensor_period:g} s, more than "
+                                    f"{MAX_DIFFERENCE_SAMPLES} (the estimator keeps one sample per period)")
 
         met = top.table("metrics")
         average_from = met.number("average_from", min(10.0, 0.25 * duration), ge=0)

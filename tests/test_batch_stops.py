@@ -127,3 +127,27 @@ def test_ctrl_c_in_a_batch_keeps_the_finished_cells_and_a_rerun_completes(comman
     assert doc["status"] == "ok"
     if command == "sweep":
         assert doc["metrics"]["reused_cells"] == len(set(kept))
+
+
+def test_ctrl_c_in_optimize_keeps_the_generations_evaluated(tmp_path, monkeypatch, capsys):
+    """Ctrl-C in the second generation: optimize.json holds the first generation's evaluations and
+    its best, summary.json says "interrupted", exit 130 with one line."""
+    import uwsnake.engine as engine
+    calls = []
+    real = engine.run_dataset
+
+    def second_is_interrupted(*args, **kwargs):
+        calls.append(1)
+        if len(calls) == 2:
+            raise KeyboardInterrupt
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(engine, "run_dataset", second_is_interrupted)
+    out = tmp_path / "opt"
+    rc = main(["--quiet", "optimize", CO, "--param", "gait.phase_shift_deg=20:60", "--set", "duration=3",
+               "--budget", "12", "--popsize", "4", "--out", str(out)])
+    err = capsys.readouterr().err
+    assert rc == 130 and "interrupted (Ctrl-C) after 4 evaluations" in err and len(err.strip().splitlines()) == 1
+    res = json.loads((out / "optimize.json").read_text())
+    assert res["interrupted"] and res["evaluations"] == 4 and res["best"] is not None
+    assert json.loads((out / "summary.json").read_text())["status"] == "interrupted"

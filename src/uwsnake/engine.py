@@ -180,10 +180,11 @@ def stored_cells(store: Path) -> int:
 
 
 def clear_batch_outputs(out_dir: Path, names: Sequence[str]) -> None:
-    """Remove ``summary.json`` and the result files ``names`` (files or directories) of an earlier
-    command from ``out_dir`` before a batched command starts, so that an interrupted or killed
-    run never leaves the old results beside its own (symlinks are removed, never followed; the
-    finished chunks in ``chunks/`` are kept: they are what a resumed run reuses)."""
+    """Remove ``summary.json`` and the result files ``names`` (paths relative to ``out_dir``) of an
+    earlier command from ``out_dir`` before a batched command starts, so that an interrupted or
+    killed run never leaves the old results beside its own. Only files (and symlinks, removed,
+    never followed) of exactly those names; no directory, and the finished chunks in ``chunks/``
+    are kept: they are what a resumed run reuses."""
     from .io import TMP_PREFIX
     out_dir = Path(out_dir)
     for name in ["summary.json", *names]:
@@ -191,8 +192,6 @@ def clear_batch_outputs(out_dir: Path, names: Sequence[str]) -> None:
         with contextlib.suppress(OSError):
             if path.is_symlink() or path.is_file():
                 path.unlink()
-            elif path.is_dir():
-                shutil.rmtree(path)
     with contextlib.suppress(OSError):
         for path in out_dir.glob(f"{TMP_PREFIX}*"):
             if path.is_symlink() or path.is_file():

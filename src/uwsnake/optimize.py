@@ -132,20 +132,24 @@ def optimize(data: Mapping[str, Any], name: str, bounds: Sequence[Bound], *, met
         raise ScenarioError(f"--popsize = {popsize}: must be >= 2")
     _cell(data, name, [(b.key, b.value(0.5)) for b in bounds])        # validates the keys before any run
     D = len(bounds)
+    interrupted = False
     with progress(total=budget, desc=f"{name}: optimize ({method})", unit="run") as bar:
         ev = _Evaluator(data, name, bounds, metric, maximize, bar)
-        if method == "cma":
-            _run_cma(ev, D, budget, popsize, seed)
-        else:
-            _run_de(ev, D, budget, popsize, seed)
-    if not ev.evaluations:
+        try:
+            if method == "cma":
+                _run_cma(ev, D, budget, popsize, seed)
+            else:
+                _run_de(ev, D, budget, popsize, seed)
+        except KeyboardInterrupt:          # Ctrl-C: the generations evaluated so far are the result
+            interrupted = True
+    if not ev.evaluations and not interrupted:
         raise ScenarioError(f"--budget = {budget}: too small for one generation of {method}")
     best = ev.best
     return {"scenario": name, "method": method, "metric": metric, "direction": "maximize" if maximize else "minimize",
             "bounds": {b.key: [b.lo, b.hi] for b in bounds}, "budget": budget,
             "best": None if best is None else best["params"], "objective": None if best is None else best["metric"],
             "evaluations": len(ev.evaluations), "generations": len(ev.history), "history": ev.history,
-            "all_evaluations": ev.evaluations}
+            "all_evaluations": ev.evaluations, "interrupted": interrupted}
 
 
 def _run_cma(ev: _Evaluator, D: int, budget: int, popsize: int | None, seed: int) -> None:
@@ -186,13 +190,17 @@ def run_optimize(data: Mapping[str, Any], name: str, bounds: Sequence[Bound], ou
     with atomic_path(out_dir / "optimize.json") as tmp:
         tmp.write_text(json.dumps(jsonable(res), indent=2) + "\n")
     _figure(out_dir / "convergence.png", res)
-    status = "ok" if res["best"] is not None else "failed"
-    write_summary(out_dir, scenario=name, status=status,
-                  message="" if status == "ok" else "no evaluation succeeded",
+    status = "interrupted" if res["interrupted"] else "ok" if res["best"] is not None else "failed"
+    message = {"ok": "", "failed": "no evaluation succeeded",
+               "interrupted": f"interrupted (Ctrl-C) after {res['evaluations']} evaluations in "
+                              f"{res['generations']} generations; optimize.json holds them"}[status]
+    write_summary(out_dir, scenario=name, status=status, message=message,
                   metrics={k: res[k] for k in ("metric", "direction", "best", "objective", "evaluations",
                                                "generations")},
                   config={"method": res["method"], "bounds": res["bounds"], "budget": res["budget"]},
                   extra={"files": ["optimize.json", "convergence.png"]})
+    if status == "interrupted":
+        raise KeyboardInterrupt(f"{message}; outputs in {out_dir}/ (summary.json: status \"interrupted\")")
     return 0 if status == "ok" else 1
 
 

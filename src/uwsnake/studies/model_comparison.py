@@ -192,7 +192,8 @@ def run_model_comparison(data: Mapping[str, Any], out_dir: Path, *, jobs: int = 
     study = ComparisonStudy.from_dict(data)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    clear_batch_outputs(out_dir, ["speeds.csv", "speeds.md", "figures", "report.html"])
+    clear_batch_outputs(out_dir, ["speeds.csv", "speeds.md", "report.html",
+                                  *(f"figures/case{c}-{g.replace('_', '-')}.png" for c in TABLE_2_4 for g in GAITS)])
     verbose = enabled() if verbose is None else verbose
     total = len(study.cases) * len(study.gaits) * len(MODELS) * 2
     done = [0]

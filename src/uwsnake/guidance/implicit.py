@@ -645,8 +645,8 @@ class ExpressionPath(AbstractImplicitPath):
     positional argument of ``sin, cos, tan, exp, log, sqrt, atan, sinh, cosh, tanh, abs``.
     Anything else (attribute access, subscripts, other names or calls, comparisons, lambdas,
     comprehensions, strings, keyword arguments, ...) raises a one-line ValueError. Accepted
-    trees are converted into a SymPy expression built from this module's own symbols, numbers
-    and functions; the text is never compiled to code, evaluated or executed, and no part of it
+    trees are converted into a SymPy expression built from the symbols, numbers and functions of
+    :mod:`uwsnake.guidance._expression`; the text is never compiled to code, evaluated or executed, and no part of it
     reaches the generated source (:meth:`kernel_source`), which is printed from the SymPy
     expressions. The expression must depend on ``p_x`` or ``p_y``. Numbers are folded as they
     are read, with float arithmetic; a constant part that is not finite (``1/0``, ``log(0)``,
@@ -721,7 +721,8 @@ class ExpressionPath(AbstractImplicitPath):
     def sympy_expressions(self) -> dict[str, "sympy.Expr"]:
         """h and its derivatives as SymPy expressions in the real symbols ``p_x``, ``p_y``.
 
-        ``abs`` and its derivative appear as this module's functions ``_Abs`` and ``_Sign``.
+        ``abs`` and its derivative appear as the functions ``_Abs`` and ``_Sign`` of
+        :mod:`uwsnake.guidance._expression`.
         """
         t = self._tree
         return {"h": t.h, "h_x": t.hx, "h_y": t.hy, "h_xx": t.hxx, "h_xy": t.hxy, "h_yy": t.hyy}

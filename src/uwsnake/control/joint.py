@@ -7,7 +7,8 @@ import numpy as np
 
 from ..models.base import KIND_COMPLEX
 from ..models.complex import COMPLEX_PARAM_HEAD, ComplexModel, complex_dynamics_terms
-from ..models.control_oriented import (ControlOrientedModel, control_oriented_current, control_oriented_matrix,
+from ..models.control_oriented import _P_SCALARS as CO_P_SCALARS
+from ..models.control_oriented import (ControlOrientedModel, control_oriented_current,
                                        relative_velocity_k)
 from ..sim.kernel import Kernel, KernelBlock, njit
 
@@ -67,64 +68,71 @@ def feedback_linearizing_outputs(t, x, z, u, p, y):  # pragma: no cover - compil
     k = n - 1
     xp = u[:2 * n + 4]
     r = 2 * n + 4
-    ubar = np.empty(k)
-    joint_pd_new_input(kp, kd, xp, n, kind, u[r:r + k], u[r + k:r + 2 * k], u[r + 2 * k:r + 3 * k], ubar)
     if kind == KIND_COMPLEX:
-        buf = np.empty(n * n + 7 * n)                   # one allocation for M, F, f_x, f_y, G, w, res
-        M = buf[:n * n].reshape((n, n))
+        buf = np.empty(n * n + 8 * n)                   # one allocation for M, F, f_x, f_y, G, w, res, Me, ū
+        M = buf[:n * n]                                 # flat row-major (no reshaped views)
         F = buf[n * n:n * n + n]
         fx = buf[n * n + n:n * n + 2 * n]
         fy = buf[n * n + 2 * n:n * n + 3 * n]
-        G = buf[n * n + 3 * n:n * n + 5 * n].reshape((2, n))
+        G = buf[n * n + 3 * n:n * n + 5 * n]
         w = buf[n * n + 5 * n:n * n + 6 * n]
-        res = buf[n * n + 6 * n:]
-        complex_dynamics_terms(t, xp, mp, M, F, fx, fy, G)  # with added mass: the reduced M, F (p̈ eliminated)
+        res = buf[n * n + 6 * n:n * n + 7 * n]
+        me = buf[n * n + 7 * n:n * n + 8 * n]
+        ubar = me[:k]                                   # ū, read before Me is formed
+        joint_pd_new_input(kp, kd, xp, n, kind, u[r:r + k], u[r + k:r + 2 * k], u[r + 2 * k:r + 3 * k], ubar)
         a = COMPLEX_PARAM_HEAD + 2 * n * n         # D̄ = Dᵀ(DDᵀ)⁻¹ (N×(N−1)), then (DDᵀ)⁻¹ in the model vector
-        Dbar = mp[a:a + n * k].reshape((n, k))
-        DDT_inv = mp[a + n * k:a + n * k + k * k].reshape((k, k))
+        b = a + n * k                              # D̄[i, j] = mp[a + i k + j], (DDᵀ)⁻¹[i, j] = mp[b + i k + j]
         for i in range(n):
             acc = 0.0
             for j in range(k):
-                acc -= Dbar[i, j] * ubar[j]
+                acc -= mp[a + i * k + j] * ubar[j]
             w[i] = acc                               # −D̄ū
+        complex_dynamics_terms(t, xp, mp, M, F, fx, fy, G)  # with added mass: the reduced M, F (p̈ eliminated)
+        # M e and F − M(w + α e) column by column: each row's sum over j in order (the same bits
+        # as the row-wise sums, without their chains of dependent additions)
+        for i in range(n):
+            me[i] = 0.0
+        for j in range(n):
+            for i in range(n):
+                me[i] += M[i * n + j]
         num = 0.0
         den = 0.0
         for i in range(n):
-            me = 0.0
-            for j in range(n):
-                me += M[i, j]
-            num += F[i] - me * w[i]                  # eᵀF + (Me)ᵀ D̄ū
-            den += me
+            num += F[i] - me[i] * w[i]               # eᵀF + (Me)ᵀ D̄ū
+            den += me[i]
         alpha = num / den
         for i in range(n):
-            acc = F[i]
-            for j in range(n):
-                acc -= M[i, j] * (w[j] + alpha)
-            res[i] = acc                             # F − M θ̈*
+            res[i] = F[i]
+        for j in range(n):
+            wa = w[j] + alpha
+            for i in range(n):
+                res[i] -= M[i * n + j] * wa               # F − M θ̈*
         for i in range(k):
             acc = 0.0
             for j in range(k):
-                acc += DDT_inv[i, j] * (res[j] - res[j + 1])
+                acc += mp[b + i * k + j] * (res[j] - res[j + 1])
             y[i] = acc
         return
+    buf = np.empty(2 * k)                              # one allocation for ū and the bracket of (2.45)
+    ubar = buf[:k]
+    joint_pd_new_input(kp, kd, xp, n, kind, u[r:r + k], u[r + k:r + 2 * k], u[r + 2 * k:r + 3 * k], ubar)
     # (2.45): u = (D Dᵀ)⁻¹ [m ū + c_n φ̇ − c_p v_t,rel A Dᵀ φ]
     m = mp[4]
     c_n = mp[6]
     c_p = mp[7]
-    ADT = control_oriented_matrix(mp, 0)
-    DDT_inv = control_oriented_matrix(mp, 3)
+    o = CO_P_SCALARS                       # A Dᵀ and (D Dᵀ)⁻¹ at mp[o + i k + j], mp[o + 3 k² + i k + j]
     vcx, vcy, _, _, _, _, _, _ = control_oriented_current(t, xp, mp)
     vt_rel, _ = relative_velocity_k(xp[k], xp[2 * k + 4], xp[2 * k + 5], vcx, vcy)
-    rhs = np.empty(k)
+    rhs = buf[k:]
     for i in range(k):
         acc = 0.0
         for j in range(k):
-            acc += ADT[i, j] * xp[j]
+            acc += mp[o + i * k + j] * xp[j]
         rhs[i] = m * ubar[i] + c_n * xp[k + 3 + i] - c_p * vt_rel * acc
     for i in range(k):
         acc = 0.0
         for j in range(k):
-            acc += DDT_inv[i, j] * rhs[j]
+            acc += mp[o + 3 * k * k + i * k + j] * rhs[j]
         y[i] = acc
 
 

@@ -38,7 +38,8 @@ def complex_dynamics_terms(t, x, p, M, F, fx, fy, G):  # pragma: no cover - comp
     """The torque-free terms of (2.18) at time ``t`` and state ``x``, with the fluid forces of the
     current field and, when switched on, added mass (2.9), (2.11), (2.14), (2.15), (2.17).
 
-    Fills ``M`` (N×N), ``F`` (N), the link forces ``fx``, ``fy`` (N) and ``G`` (2×N) such that
+    Fills ``M`` (N×N, flat row-major: ``M[i N + j]``), ``F`` (N), the link forces ``fx``, ``fy`` (N)
+    and ``G`` (2×N, flat: ``G[j]``, ``G[N + j]``) such that
 
         ``M θ̈ = F − Dᵀu``   and   ``p̈ = r − G θ̈``,   with ``r`` returned as ``(r_x, r_y)``.
 
@@ -77,10 +78,10 @@ def complex_dynamics_terms(t, x, p, M, F, fx, fy, G):  # pragma: no cover - comp
     mu_th = p[16]
     m_f = p[17]
     ckind = int(p[_P_CURRENT])
-    V = p[_P_SCALARS:_P_SCALARS + n * n].reshape((n, n))
-    lK = p[_P_SCALARS + n * n:_P_SCALARS + 2 * n * n].reshape((n, n))
-    s = np.empty(n)
-    c = np.empty(n)
+    vo = _P_SCALARS                                     # p[vo + i * n + j] = p[vo + i n + j] (no reshaped views:
+    ko = _P_SCALARS + n * n                             # each costs ~20 ns); l K[i, j] = p[ko + i n + j]
+    s = np.empty(2 * n)                                  # sin θ, then cos θ (one allocation)
+    c = s[n:]
     for i in range(n):
         s[i] = math.sin(x[i])
         c[i] = math.cos(x[i])
@@ -90,20 +91,28 @@ def complex_dynamics_terms(t, x, p, M, F, fx, fy, G):  # pragma: no cover - comp
     pdy = x[2 * n + 3]
     sum_fx = 0.0
     sum_fy = 0.0
+    # (2.6) summed row by row of l K (contiguous, no reduction chain; each sum over j in the same
+    # order as Σ_j, so the same bits): fx, fy hold l Kᵀ S θ̇ and l Kᵀ C θ̇ until the drag replaces them
+    for i in range(n):
+        fx[i] = 0.0
+        fy[i] = 0.0
+    for j in range(n):
+        d = x[n + 2 + j]
+        sj = s[j]
+        cj = c[j]
+        for i in range(n):
+            fx[i] += p[ko + j * n + i] * sj * d
+            fy[i] += p[ko + j * n + i] * cj * d
     for i in range(n):
         # (2.6): Ẋ = l Kᵀ S θ̇ + e ṗ_x, Ẏ = −l Kᵀ C θ̇ + e ṗ_y, relative to the current
-        ax = 0.0
-        ay = 0.0
-        for j in range(n):
-            d = x[n + 2 + j]
-            ax += lK[j, i] * s[j] * d
-            ay += lK[j, i] * c[j] * d
+        ax = fx[i]
+        ay = fy[i]
         xi = px
         yi = py
         if ckind >= 2:                                  # fields that vary in space: the link CM (2.4)
             for j in range(n):
-                xi -= lK[j, i] * c[j]
-                yi -= lK[j, i] * s[j]
+                xi -= p[ko + j * n + i] * c[j]
+                yi -= p[ko + j * n + i] * s[j]
         vcx, vcy, ut, vt, ux, uy, vx, vy = current_at(p, _P_CURRENT, xi, yi, t)
         xd = ax + pdx
         yd = -ay + pdy
@@ -117,7 +126,7 @@ def complex_dynamics_terms(t, x, p, M, F, fx, fy, G):  # pragma: no cover - comp
             bi = 0.0
             for j in range(n):
                 d = x[n + 2 + j]
-                bi -= lK[j, i] * (s[i] * c[j] - c[i] * s[j]) * d * d
+                bi -= p[ko + j * n + i] * (s[i] * c[j] - c[i] * s[j]) * d * d
             dvx = ut + ux * xd + uy * yd                # v̇_c along the link's path
             dvy = vt + vx * xd + vy * yd
             q = bi - (-s[i] * dvx + c[i] * dvy) - x[n + 2 + i] * (c[i] * rx + s[i] * ry)
@@ -125,33 +134,43 @@ def complex_dynamics_terms(t, x, p, M, F, fx, fy, G):  # pragma: no cover - comp
             fy[i] -= mu_n * c[i] * q
         sum_fx += fx[i]
         sum_fy += fy[i]
+    # M_θ, W_θ θ̇² and l K f column by column (the sums over j in order, as above); F, G[:n], G[n:]
+    # hold Σ_j l K_ij f_x,j, Σ_j l K_ij f_y,j and Σ_j V_ij sin(θ_i − θ_j) θ̇_j² until F is formed
+    wq = G[n:]
+    ky = G[:n]
     for i in range(n):
-        wq = 0.0
-        kx = 0.0
-        ky = 0.0
-        for j in range(n):
-            cij = c[i] * c[j] + s[i] * s[j]            # cos(θ_i − θ_j)
-            sij = s[i] * c[j] - c[i] * s[j]            # sin(θ_i − θ_j)
-            M[i, j] = ml2 * V[i, j] * cij
-            d = x[n + 2 + j]
-            wq += V[i, j] * sij * d * d
-            kx += lK[i, j] * fx[j]
-            ky += lK[i, j] * fy[j]
-        M[i, i] += J
-        Fi = -ml2 * wq + s[i] * kx - c[i] * ky
+        F[i] = 0.0
+        ky[i] = 0.0
+        wq[i] = 0.0
+    for j in range(n):
+        d = x[n + 2 + j]
+        sj = s[j]
+        cj = c[j]
+        fxj = fx[j]
+        fyj = fy[j]
+        for i in range(n):
+            cij = c[i] * cj + s[i] * sj                 # cos(θ_i − θ_j)
+            sij = s[i] * cj - c[i] * sj                 # sin(θ_i − θ_j)
+            M[i * n + j] = ml2 * p[vo + i * n + j] * cij
+            wq[i] += p[vo + i * n + j] * sij * d * d
+            F[i] += p[ko + i * n + j] * fxj
+            ky[i] += p[ko + i * n + j] * fyj
+    for i in range(n):
+        M[i * n + i] += J
+        Fi = -ml2 * wq[i] + s[i] * F[i] - c[i] * ky[i]
         if torque:                                      # (2.16)
             Fi += link_fluid_torque(x[n + 2 + i], c_th1, c_th2)
         F[i] = Fi
     if not am:
         for j in range(n):
-            G[0, j] = 0.0
-            G[1, j] = 0.0
+            G[j] = 0.0
+            G[n + j] = 0.0
         return sum_fx / nm, sum_fy / nm
     # added mass: μ_n Σ_i B_iᵀ B_i on (θ, p), μ_θ I on θ (2.17), then eliminate p̈
     B = np.empty((n, n))                                # B[i, j] = −l K_ji cos(θ_i − θ_j)
     for i in range(n):
         for j in range(n):
-            B[i, j] = -lK[j, i] * (c[i] * c[j] + s[i] * s[j])
+            B[i, j] = -p[ko + j * n + i] * (c[i] * c[j] + s[i] * s[j])
     mxx = nm
     mxy = 0.0
     myy = nm
@@ -172,8 +191,8 @@ def complex_dynamics_terms(t, x, p, M, F, fx, fy, G):  # pragma: no cover - comp
             acc = 0.0
             for i in range(n):
                 acc += B[i, j] * B[i, k]
-            M[j, k] += mu_n * acc
-        M[j, j] += mu_th
+            M[j * n + k] += mu_n * acc
+        M[j * n + j] += mu_th
     det = mxx * myy - mxy * mxy
     ixx = myy / det
     ixy = -mxy / det
@@ -181,40 +200,40 @@ def complex_dynamics_terms(t, x, p, M, F, fx, fy, G):  # pragma: no cover - comp
     rx_ = ixx * sum_fx + ixy * sum_fy
     ry_ = ixy * sum_fx + iyy * sum_fy
     for j in range(n):
-        G[0, j] = ixx * Mtp[j, 0] + ixy * Mtp[j, 1]
-        G[1, j] = ixy * Mtp[j, 0] + iyy * Mtp[j, 1]
+        G[j] = ixx * Mtp[j, 0] + ixy * Mtp[j, 1]
+        G[n + j] = ixy * Mtp[j, 0] + iyy * Mtp[j, 1]
     for j in range(n):
         F[j] -= Mtp[j, 0] * rx_ + Mtp[j, 1] * ry_
         for k in range(n):
-            M[j, k] -= Mtp[j, 0] * G[0, k] + Mtp[j, 1] * G[1, k]
+            M[j * n + k] -= Mtp[j, 0] * G[k] + Mtp[j, 1] * G[n + k]
     return rx_, ry_
 
 
 @njit
 def cholesky_solve(A, b, n):  # pragma: no cover - compiled
-    """Solve ``A v = b`` in place (``b`` becomes v) for symmetric positive definite ``A`` (N×N;
-    ``A`` is overwritten by its Cholesky factor)."""
+    """Solve ``A v = b`` in place (``b`` becomes v) for symmetric positive definite ``A`` (N×N, flat
+    row-major: ``A[i n + j]``; its lower triangle is read and overwritten by the Cholesky factor)."""
     for j in range(n):
-        d = A[j, j]
+        d = A[j * n + j]
         for k in range(j):
-            d -= A[j, k] * A[j, k]
+            d -= A[j * n + k] * A[j * n + k]
         d = math.sqrt(d)
-        A[j, j] = d
+        A[j * n + j] = d
         for i in range(j + 1, n):
-            acc = A[i, j]
+            acc = A[i * n + j]
             for k in range(j):
-                acc -= A[i, k] * A[j, k]
-            A[i, j] = acc / d
+                acc -= A[i * n + k] * A[j * n + k]
+            A[i * n + j] = acc / d
     for i in range(n):
         acc = b[i]
         for k in range(i):
-            acc -= A[i, k] * b[k]
-        b[i] = acc / A[i, i]
+            acc -= A[i * n + k] * b[k]
+        b[i] = acc / A[i * n + i]
     for i in range(n - 1, -1, -1):
         acc = b[i]
         for k in range(i + 1, n):
-            acc -= A[k, i] * b[k]
-        b[i] = acc / A[i, i]
+            acc -= A[k * n + i] * b[k]
+        b[i] = acc / A[i * n + i]
 
 
 @njit
@@ -229,12 +248,12 @@ def complex_derivatives(t, x, z, u, p, dx):  # pragma: no cover - compiled
     """(2.18): ``M θ̈ = F − Dᵀu`` (solved by Cholesky, M is positive definite) and ``p̈ = r − G θ̈``
     (``N m p̈ = Σ f_D`` without added mass); see :func:`complex_dynamics_terms`."""
     n = int(p[1])
-    buf = np.empty(n * n + 5 * n)                      # one allocation for M, F, f_x, f_y, G
-    M = buf[:n * n].reshape((n, n))
+    buf = np.empty(n * n + 5 * n)                      # one allocation for M, F, f_x, f_y, G (flat)
+    M = buf[:n * n]
     F = buf[n * n:n * n + n]
     fx = buf[n * n + n:n * n + 2 * n]
     fy = buf[n * n + 2 * n:n * n + 3 * n]
-    G = buf[n * n + 3 * n:].reshape((2, n))
+    G = buf[n * n + 3 * n:]
     rx, ry = complex_dynamics_terms(t, x, p, M, F, fx, fy, G)
     for i in range(n):                                 # F − Dᵀu, (Dᵀu)_i = u_i − u_{i−1}
         if i < n - 1:
@@ -248,8 +267,8 @@ def complex_derivatives(t, x, z, u, p, dx):  # pragma: no cover - compiled
         dx[n + 2 + i] = F[i]
     if p[14] != 0.0:
         for i in range(n):
-            rx -= G[0, i] * F[i]
-            ry -= G[1, i] * F[i]
+            rx -= G[i] * F[i]
+            ry -= G[n + i] * F[i]
     dx[2 * n + 2] = rx
     dx[2 * n + 3] = ry
 
@@ -337,10 +356,10 @@ class ComplexModel(KernelBlock, AbstractRobotModel):
             velocity-dependent added-mass terms where they act), N.
         """
         n = self.n
-        M, F, f_x, f_y, G = np.empty((n, n)), np.empty(n), np.empty(n), np.empty(n), np.empty((2, n))
+        M, F, f_x, f_y, G = np.empty(n * n), np.empty(n), np.empty(n), np.empty(n), np.empty(2 * n)
         complex_dynamics_terms(float(t), np.ascontiguousarray(x, dtype=float), self.compiled().params, M, F, f_x,
                                f_y, G)
-        return M, F, f_x, f_y
+        return M.reshape((n, n)), F, f_x, f_y
 
     def fluid_kinetic_energy(self, x: np.ndarray) -> float:
         """Kinetic energy of the added mass, ``½ Σ μ_n v_n,rel,i² + ½ Σ μ_θ θ̇_i²`` (J; zero when

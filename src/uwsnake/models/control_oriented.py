@@ -78,9 +78,8 @@ def control_oriented_derivatives(t, x, z, u, p, dx):  # pragma: no cover - compi
     c_p = p[7]
     lam1 = p[8]
     lam2 = p[9]
-    ADT = control_oriented_matrix(p, 0)
-    DDT = control_oriented_matrix(p, 1)
-    ADbar = control_oriented_matrix(p, 2)
+    o = _P_SCALARS                         # A Dᵀ, D Dᵀ, A D̄ at p[o + w k² + i k + j], w = 0, 1, 2
+    kk = k * k                             # (flat indices: a reshaped view costs ~20 ns a call)
     theta = x[k]
     v_theta = x[2 * k + 3]
     v_t = x[2 * k + 4]
@@ -97,9 +96,9 @@ def control_oriented_derivatives(t, x, z, u, p, dx):  # pragma: no cover - compi
         a2 = 0.0
         a3 = 0.0
         for j in range(k):
-            a1 += ADbar[i, j] * x[k + 3 + j]
-            a2 += ADT[i, j] * x[j]
-            a3 += DDT[i, j] * u[j]
+            a1 += p[o + 2 * kk + i * k + j] * x[k + 3 + j]
+            a2 += p[o + i * k + j] * x[j]
+            a3 += p[o + kk + i * k + j] * u[j]
         phi_adv += x[i] * a1
         dx[i] = x[k + 3 + i]                                                     # (2.33a)
         dx[k + 3 + i] = (-c_n * x[k + 3 + i] + c_p * vt_rel * a2 + a3) / m       # (2.33e)

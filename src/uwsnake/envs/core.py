@@ -22,7 +22,7 @@ import numpy as np
 
 from ..scenarios.reader import ScenarioError
 from ..sim.blocks import ClosedLoop
-from ..sim.fuse import FusedLoop, fuse, unfusable_reason
+from ..sim.fuse import FusedLoop, fuse, integrator_args, integrator_call_source, solver_settings, unfusable_reason
 from ..sim.kernel import compile_source
 from ..sim.simulate import SolverOptions
 
@@ -60,9 +60,7 @@ class LoopStepper:
         self.solver = solver
         self.dt = float(dt)
         self.params = self.fused.params.copy()
-        self._rtol = max(float(solver.rtol), 100 * np.finfo(float).eps)
-        self._atol = float(solver.atol)
-        self._max_step = float(solver.max_step)
+        self._settings = solver_settings(solver)
         n, nz = len(loop.state_names), len(loop.discrete_state_names)
         from ..sim.guards import evaluation_budget, guard_array, loop_guards
         self._max_rhs = evaluation_budget(solver, duration=self.dt, n_segments=1, n_states=n)   # per period
@@ -78,6 +76,8 @@ class LoopStepper:
         self._ext = np.zeros(1)
         self._s = np.empty(max(self.fused.layout.n_signals, 1))
         self._g = np.empty(max(self.fused.layout.n_gather, 1))
+        self._x0 = np.array(loop.initial_state(), dtype=np.float64)       # built once: a reset copies them
+        self._z0 = np.array(loop.initial_discrete_state(), dtype=np.float64)
         self.reset()
 
     def reset(self, params: np.ndarray | None = None) -> None:
@@ -89,8 +89,8 @@ class LoopStepper:
         if not hasattr(self, "x"):
             self.x = np.empty(len(self.loop.state_names))
             self.z = np.empty(len(self.loop.discrete_state_names))
-        self.x[:] = self.loop.initial_state()
-        self.z[:] = self.loop.initial_discrete_state()
+        self.x[:] = self._x0
+        self.z[:] = self._z0
 
     def advance(self) -> int:
         """Integrate over [t, t + dt] with the parameters and state as they are; returns the status."""
@@ -103,9 +103,10 @@ class LoopStepper:
         X[0] = self.x
         self._Z[0] = self.z
         try:
-            code = self.integrate(self.x, self.z, self.params, self._ext, seg, self._seg_due, self._due, seg,
-                                  X, self._Z, self._rtol, self._atol, self._max_step, self._max_rhs, self._info,
-                                  self._ylast, self._ctl, self._guard)
+            code = self.integrate(*integrator_args(
+                x0=self.x, z=self.z, p=self.params, ext=self._ext, seg_t=seg, seg_due=self._seg_due,
+                due_table=self._due, t_grid=seg, X=X, Z=self._Z, max_rhs=self._max_rhs, info=self._info,
+                y_last=self._ylast, ctl=self._ctl, guard=self._guard, **self._settings))
         except Exception:                       # a kernel found its input outside its domain
             code = -1
         if code == 0:
@@ -154,8 +155,7 @@ def batch_advance(lo, hi, X, Z, P, ext, T, dt, seg_due, due, Xo, Zo, rtol, atol,
         seg[1] = T[r] + dt
         for i in range(X.shape[1]):
             Xo[r, 0, i] = X[r, i]
-        code = integrate(X[r], Z[r], P[r], ext, seg, seg_due, due, seg, Xo[r], Zo[r], rtol, atol, max_step,
-                         max_rhs, info[r], ylast[r], ctl, guard)
+        code = {call}
         codes[r] = code
         if code == 0:
             for i in range(X.shape[1]):
@@ -180,8 +180,13 @@ class BatchStepper:
                                  "control period and solver")
         integrator = "integrate" if first.solver.method == "RK45" else "integrate_bdf"
         lay = first.fused.layout
+        call = integrator_call_source("integrate", x0="X[r]", z="Z[r]", p="P[r]", ext="ext", seg_t="seg",
+                                      seg_due="seg_due", due_table="due", t_grid="seg", X="Xo[r]", Z="Zo[r]",
+                                      rtol="rtol", atol="atol", max_step="max_step", max_rhs="max_rhs",
+                                      info="info[r]", y_last="ylast[r]", ctl="ctl", guard="guard")
         self.module = compile_source(_BATCH_SOURCE.format(module=first.module.__name__, integrator=integrator,
-                                                          ns=max(lay.n_signals, 1), ng=max(lay.n_gather, 1)),
+                                                          ns=max(lay.n_signals, 1), ng=max(lay.n_gather, 1),
+                                                          call=call),
                                      prefix="envbatch")
         self.steppers = list(steppers)
         B = self.B = len(steppers)
@@ -201,7 +206,8 @@ class BatchStepper:
         self._seg_due = np.full(1, -1, dtype=np.int64)
         self._due = np.zeros((1, 1), dtype=np.bool_)
         self._ext = np.zeros(1)
-        self._args = (first._rtol, first._atol, first._max_step, first._max_rhs)
+        st0 = first._settings
+        self._args = (st0["rtol"], st0["atol"], st0["max_step"], first._max_rhs)
         self._ctl = np.zeros(2)                                # one stop flag for the batch
         self._guard = first._guard                             # the first robot's ranges (wide: body lengths/s)
         self.workers = max(1, min(B, workers or os.cpu_count() or 1))

@@ -35,6 +35,7 @@ parameters share one compiled module.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -46,7 +47,38 @@ from .guards import STOP_INTERRUPT, evaluation_budget, guard_array, guard_messag
 from .kernel import (KernelBlock, NUMBA_AVAILABLE, compile_source, function_reference, package_fingerprint,
                      shape_size)
 
-__all__ = ["fuse", "unfusable_reason", "FusedLoop", "Layout", "diagram_source"]
+__all__ = ["fuse", "unfusable_reason", "FusedLoop", "Layout", "diagram_source", "INTEGRATOR_ARGS",
+           "integrator_args", "integrator_call_source", "solver_settings"]
+
+#: The positional arguments of a fused module's compiled integrators (``integrate``,
+#: ``integrate_bdf``, ...), in order. :func:`integrator_args` and :func:`integrator_call_source`
+#: are the only places that spell the order out: FusedLoop.simulate, simulate_batch and the
+#: environments' steppers (uwsnake.envs.core) all pack their calls through them.
+INTEGRATOR_ARGS = ("x0", "z", "p", "ext", "seg_t", "seg_due", "due_table", "t_grid", "X", "Z", "rtol", "atol",
+                   "max_step", "max_rhs", "info", "y_last", "ctl", "guard")
+
+
+def solver_settings(solver) -> dict[str, float]:
+    """``rtol`` (floored at 100 machine epsilons, as SciPy does), ``atol`` and ``max_step`` of
+    ``solver`` (a :class:`~uwsnake.sim.simulate.SolverOptions`) as the integrators take them."""
+    return {"rtol": max(float(solver.rtol), 100 * np.finfo(float).eps), "atol": float(solver.atol),
+            "max_step": float(solver.max_step)}
+
+
+def integrator_args(**kw) -> tuple:
+    """The positional argument tuple of a compiled integrator call from keywords named as in
+    :data:`INTEGRATOR_ARGS` (every one required, no other accepted)."""
+    if kw.keys() != set(INTEGRATOR_ARGS):
+        missing = [k for k in INTEGRATOR_ARGS if k not in kw]
+        extra = sorted(set(kw) - set(INTEGRATOR_ARGS))
+        raise TypeError(f"integrator_args: missing {missing}, unknown {extra}")
+    return tuple(kw[k] for k in INTEGRATOR_ARGS)
+
+
+def integrator_call_source(fn: str, **exprs: str) -> str:
+    """Source text of a call of the compiled integrator ``fn`` with the argument expressions
+    ``exprs`` (keywords as :func:`integrator_args`), for generated code."""
+    return f"{fn}({', '.join(integrator_args(**exprs))})"
 
 
 def unfusable_reason(loop: ClosedLoop) -> str | None:
@@ -122,12 +154,21 @@ def diagram_source(loop: ClosedLoop, prefix: str = "", *, imports: list[str] | N
     p = np.concatenate([kernels[b.name].params for b in loop.blocks]) if loop.blocks else np.zeros(0)
     P = prefix
     idx = {b.name: i for i, b in enumerate(loop.blocks)}
+    # A block whose inputs lie side by side in s reads them there (s[a:b] as its u): no gather
+    # copy, same values (a kernel never writes its inputs, and its inputs are other blocks' outputs).
+    direct: dict[str, tuple[int, int]] = {}
+    for b in loop.blocks:
+        names = ins(b.name)
+        if names and all(sig[names[i]][0] + sig[names[i]][1] == sig[names[i + 1]][0]
+                          for i in range(len(names) - 1)):
+            direct[b.name] = (sig[names[0]][0], gath[b.name][1])
 
     def args(b, out: str) -> str:
         xs, zs = loop.state_slice(b.name), loop.discrete_slice(b.name)
         ga, gn = gath[b.name]
         pa, pn = params[b.name]
-        return (f"t, x[{xs.start}:{xs.stop}], z[{zs.start}:{zs.stop}], g[{ga}:{ga + gn}], "
+        u = f"s[{direct[b.name][0]}:{direct[b.name][0] + gn}]" if b.name in direct else f"g[{ga}:{ga + gn}]"
+        return (f"t, x[{xs.start}:{xs.stop}], z[{zs.start}:{zs.stop}], {u}, "
                 f"p[{pa}:{pa + pn}], {out}")
 
     def copy(dst: str, da: int, src_: str, sa: int, n: int) -> list[str]:
@@ -138,6 +179,8 @@ def diagram_source(loop: ClosedLoop, prefix: str = "", *, imports: list[str] | N
         return [f"    for i in range({n}):", f"        {dst}[{da} + i] = {src_}[{sa} + i]"]
 
     def gather(b, available: set[str] | None) -> list[str]:
+        if b.name in direct:
+            return []
         lines, ga = [], gath[b.name][0]
         for s in ins(b.name):
             so, sn = sig[s]
@@ -670,11 +713,12 @@ class FusedLoop:
         garr = guard_array(guards)
         max_rhs = evaluation_budget(solver, duration=t_final - t_start, n_segments=len(seg_t) - 1, n_states=x.size)
         error = ""
+        args = integrator_args(x0=x, z=z, p=self.params, ext=self._ext, seg_t=seg_t, seg_due=seg_due,
+                               due_table=due_table, t_grid=t_grid, X=X, Z=Z, max_rhs=max_rhs, info=info,
+                               y_last=y_last, ctl=ctl, guard=garr, **solver_settings(solver))
 
         def run() -> int:
-            return integrate(x, z, self.params, self._ext, seg_t, seg_due, due_table, t_grid, X, Z,
-                             max(float(solver.rtol), 100 * np.finfo(float).eps), float(solver.atol),
-                             float(solver.max_step), max_rhs, info, y_last, ctl, garr)
+            return integrate(*args)
         try:
             span = float(t_final - t_start)
             watch = None if progress is None or span <= 0 else (lambda: progress((info[1] - t_start) / span))
@@ -724,28 +768,92 @@ class FusedLoop:
         threads (default: one per CPU) each run whole robots in compiled code; every robot has its
         own adaptive steps. A robot whose run fails is marked failed with its message and time; the
         others are unaffected. Returns one :class:`~uwsnake.sim.simulate.Result` per robot.
+
+        What the robots share (output grid, segments, guards, evaluation budget) is prepared once;
+        each robot is then one direct call of the compiled integrator, taken by the next free
+        thread (robots with more steps do not hold up a thread's share). This thread watches them
+        meanwhile: a Ctrl-C stops every robot (status ``"interrupted"``), ``solver.max_wall_time``
+        each robot on its own compiled run time, as :meth:`simulate` does for one.
         """
         import os
-        from concurrent.futures import ThreadPoolExecutor
+        import time
+        from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
+        from .simulate import Result, SolverOptions, _bad, output_grid
+        from .guards import STOP_WALL_TIME
         P = np.ascontiguousarray(params, dtype=np.float64)
         X0 = np.ascontiguousarray(x0, dtype=np.float64)
         Z0 = np.ascontiguousarray(z0, dtype=np.float64).reshape(len(X0), -1)
         B = len(X0)
         if P.shape != (B, self.params.size):
             raise ValueError(f"params has shape {P.shape}: must be ({B}, {self.params.size})")
-        def one(r: int):
-            sub = FusedLoop.__new__(FusedLoop)
-            sub.__dict__.update(self.__dict__)
-            sub.params = P[r]
-            sub._s = np.empty_like(self._s)             # scratch of its own: robots run concurrently
-            sub._g = np.empty_like(self._g)
-            return sub.simulate(t_final, t_start=t_start, output_step=output_step, solver=solver, x0=X0[r], z0=Z0[r])
-
         n = max(1, min(B, workers or os.cpu_count() or 1))
-        if n == 1:
-            return [one(r) for r in range(B)]
+        if n == 1:                             # one thread: each robot watched as a single run
+            def single(r: int):
+                sub = FusedLoop.__new__(FusedLoop)
+                sub.__dict__.update(self.__dict__)
+                sub.params = P[r]
+                return sub.simulate(t_final, t_start=t_start, output_step=output_step, solver=solver, x0=X0[r],
+                                    z0=Z0[r])
+            return [single(r) for r in range(B)]
+        solver = SolverOptions() if solver is None else solver
+        loop = self.loop
+        names = loop.state_names
+        method = self._method(solver)
+        integrate = self.module.integrate if method == "RK45" else self.module.integrate_bdf
+        t_grid = output_grid(t_start, t_final, output_step)
+        n_out = len(t_grid)
+        seg_t, seg_due, due_table = self.segments(t_start, t_final)
+        guards = loop_guards(loop, solver.divergence_speed)
+        garr = guard_array(guards)
+        max_rhs = evaluation_budget(solver, duration=t_final - t_start, n_segments=len(seg_t) - 1,
+                                    n_states=X0.shape[1])
+        settings = solver_settings(solver)
+        ctl = np.zeros((B, 2))                 # per robot: [stop request, run began]
+        done = np.zeros(B, dtype=bool)
+
+        def one(r: int):
+            x = X0[r].copy()
+            z = Z0[r].copy()
+            X = np.empty((n_out, x.size))
+            Z = np.empty((n_out, z.size))
+            X[0] = x
+            Z[0] = z
+            try:
+                if not np.all(np.isfinite(x)):
+                    return Result(t=t_grid[:1].copy(), states=X[:1].copy(), state_names=names, status="failed",
+                                  message=f"initial state {_bad(names, x)} is not finite", n_rhs=0,
+                                  discrete=Z[:1].copy(), discrete_names=loop.discrete_state_names)
+                info = np.zeros(4)
+                y_last = np.zeros(x.size)
+                error = ""
+                try:
+                    code = integrate(*integrator_args(x0=x, z=z, p=P[r], ext=self._ext, seg_t=seg_t, seg_due=seg_due,
+                                                      due_table=due_table, t_grid=t_grid, X=X, Z=Z, max_rhs=max_rhs,
+                                                      info=info, y_last=y_last, ctl=ctl[r], guard=garr, **settings))
+                except Exception as exc:       # a kernel raised (an input outside its domain)
+                    code, error = -1, f"{type(exc).__name__}: {exc}"
+                return self._result(code, info, y_last, error, t_grid, X, Z, method, solver, stop=ctl[r, 0],
+                                    guards=guards, max_rhs=max_rhs)
+            finally:
+                done[r] = True
+
+        max_wall = float(solver.max_wall_time)
+        began = np.full(B, np.nan)
         with ThreadPoolExecutor(n) as pool:
-            return list(pool.map(one, range(B)))
+            futs = [pool.submit(one, r) for r in range(B)]
+            pending = set(futs)
+            while pending:
+                try:
+                    _, pending = wait(pending, timeout=0.05, return_when=FIRST_COMPLETED)
+                except KeyboardInterrupt:      # Ctrl-C: every robot returns what it computed
+                    ctl[:, 0] = STOP_INTERRUPT
+                    continue
+                if math.isfinite(max_wall):
+                    now = time.perf_counter()
+                    began[np.isnan(began) & (ctl[:, 1] != 0.0)] = now
+                    over = ~done & (now - began > max_wall) & (ctl[:, 0] == 0.0)
+                    ctl[over, 0] = STOP_WALL_TIME
+            return [f.result() for f in futs]
 
 
 def fuse(loop: ClosedLoop) -> FusedLoop:

@@ -1,7 +1,8 @@
 """Robot-seconds simulated per wall second: batched compiled simulation vs one by one (issue 13).
 
-The Chapter 2 loop (Case 2 of Table 2.4, complex model, 20 s per robot, phase shifts spread over
-30–60° so every robot takes its own steps), an ILOS loop (ilos-straight-line, control-oriented)
+The Chapter 2 loop on both models (Case 2 of Table 2.4, lateral undulation: the complex model and
+the control-oriented one, 20 s per robot, phase shifts spread over 30–60° so every robot takes its
+own steps), an ILOS loop (ilos-straight-line, control-oriented)
 and a VHC loop (vhc-straight-line, complex model, compiled BDF), measured side by side in this
 process after a warm-up:
 
@@ -26,7 +27,10 @@ from uwsnake.scenarios import RunScenario, build_loop, load_scenario_data
 from uwsnake.sim import simulate
 from uwsnake.sim.fuse import fuse
 
-DURATION = {"case2-complex-lateral-undulation": 20.0, "ilos-straight-line": 20.0, "vhc-straight-line": 20.0}
+DURATION = {"case2-complex-lateral-undulation": 20.0, "case2-control-oriented-lateral-undulation": 20.0,
+            "ilos-straight-line": 20.0, "vhc-straight-line": 20.0}
+#: the Chapter 2 loops, measured up to B = 1,000 and against the process pool
+CHAPTER2 = ("case2-complex-lateral-undulation", "case2-control-oriented-lateral-undulation")
 
 
 def loops(name: str, n: int):
@@ -74,13 +78,13 @@ def main(argv=None) -> int:
     ap.add_argument("--jobs", type=int, default=2)
     args = ap.parse_args(argv)
     print(f"{os.cpu_count()} CPUs; robot-s per wall s (higher is better)")
-    print(f"{'loop':34s} {'B':>5s} {'batch':>10s} {'serial':>10s} {'pool':>10s} {'batch/serial':>13s}")
+    print(f"{'loop':41s} {'B':>5s} {'batch':>10s} {'serial':>10s} {'pool':>10s} {'batch/serial':>13s}")
     for name in DURATION:
         warm = loops(name, 2)
         batch_run(warm)
         serial_run(warm[:1])
         for n in args.sizes:
-            if name != "case2-complex-lateral-undulation" and n > 100:
+            if name not in CHAPTER2 and n > 100:
                 continue
             cells = loops(name, n)
             robot_s = n * DURATION[name]
@@ -93,8 +97,8 @@ def main(argv=None) -> int:
                 t0 = time.perf_counter()
                 serial_run(cells)
                 ts = time.perf_counter() - t0
-            tp = pool_run(name, n, args.jobs) if (name.startswith("case2") and n <= 100) else float("nan")
-            print(f"{name:34s} {n:5d} {robot_s / tb:10.0f} {robot_s / ts:10.0f} {robot_s / tp:10.0f} "
+            tp = pool_run(name, n, args.jobs) if (name in CHAPTER2 and n <= 100) else float("nan")
+            print(f"{name:41s} {n:5d} {robot_s / tb:10.0f} {robot_s / ts:10.0f} {robot_s / tp:10.0f} "
                   f"{ts / tb:13.2f}", flush=True)
     return 0
 

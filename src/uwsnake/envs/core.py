@@ -171,6 +171,9 @@ class BatchStepper:
     environment writes its action and reads its state as it does alone.
     """
 
+    #: chunks of robots per worker thread and period (see __init__)
+    CHUNKS_PER_WORKER = 4
+
     def __init__(self, steppers, workers: int | None = None) -> None:
         first = steppers[0]
         src = first.fused.source
@@ -212,7 +215,10 @@ class BatchStepper:
         self._guard = first._guard                             # the first robot's ranges (wide: body lengths/s)
         self.workers = max(1, min(B, workers or os.cpu_count() or 1))
         self._pool = ThreadPoolExecutor(self.workers) if self.workers > 1 else None
-        bounds = np.linspace(0, B, self.workers + 1).astype(int)
+        # a few chunks per thread, taken by whichever thread is free: robots whose period takes more
+        # steps (or a core another process holds) do not leave the other threads idle at the end
+        n_chunks = self.workers * (self.CHUNKS_PER_WORKER if self.workers > 1 else 1)
+        bounds = np.linspace(0, B, min(B, n_chunks) + 1).astype(int)
         self._chunks = [(int(a), int(b)) for a, b in zip(bounds[:-1], bounds[1:]) if b > a]
 
     def _run(self, chunk: tuple[int, int]) -> None:

@@ -78,6 +78,7 @@ class LoopStepper:
         self._g = np.empty(max(self.fused.layout.n_gather, 1))
         self._x0 = np.array(loop.initial_state(), dtype=np.float64)       # built once: a reset copies them
         self._z0 = np.array(loop.initial_discrete_state(), dtype=np.float64)
+        self._packed: tuple | None = None
         self.reset()
 
     def reset(self, params: np.ndarray | None = None) -> None:
@@ -102,11 +103,14 @@ class LoopStepper:
         X = self._X
         X[0] = self.x
         self._Z[0] = self.z
-        try:
-            code = self.integrate(*integrator_args(
+        args = self._packed
+        if args is None or args[0] is not self.x or args[1] is not self.z or args[2] is not self.params:
+            args = self._packed = integrator_args(      # packed once (again if a BatchStepper took the rows)
                 x0=self.x, z=self.z, p=self.params, ext=self._ext, seg_t=seg, seg_due=self._seg_due,
                 due_table=self._due, t_grid=seg, X=X, Z=self._Z, max_rhs=self._max_rhs, info=self._info,
-                y_last=self._ylast, ctl=self._ctl, guard=self._guard, **self._settings))
+                y_last=self._ylast, ctl=self._ctl, guard=self._guard, **self._settings)
+        try:
+            code = self.integrate(*args)
         except Exception:                       # a kernel found its input outside its domain
             code = -1
         if code == 0:

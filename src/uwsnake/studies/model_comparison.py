@@ -314,12 +314,16 @@ def _write_figures(out_dir: Path, study: ComparisonStudy, rows: list[dict], *, j
 
     Rendering them (Matplotlib, ~0.3 s each) takes longer than the 56 simulations, so with
     ``jobs`` > 1 they are split over ``jobs`` processes forked from this one (which has Matplotlib
-    loaded already: no start-up cost); every file is the one this process would draw. Where
-    ``fork`` is not available they are drawn here."""
+    loaded already: no start-up cost); every file is the one this process would draw. They are
+    drawn here where ``fork`` is not available, and when the machine has no idle core (1-minute
+    load average above the number of cores − 0.5): measured side by side on this 2-core machine
+    at a load of 6, two drawing processes took 1.1–1.3 × as long as one (docs/batch.md)."""
     import multiprocessing as mp
     todo = _figure_jobs(out_dir, study, rows)
-    n = max(1, min(jobs, len(todo), os.cpu_count() or 1))
-    if n == 1 or "fork" not in mp.get_all_start_methods():
+    cpus = os.cpu_count() or 1
+    n = max(1, min(jobs, len(todo), cpus))
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else 0.0
+    if n == 1 or load > cpus - 0.5 or "fork" not in mp.get_all_start_methods():
         return _draw_figures(out_dir, todo)
     from concurrent.futures import ProcessPoolExecutor
     from .. import plotting  # noqa: F401  (imported before the fork: the workers inherit it)

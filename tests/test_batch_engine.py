@@ -46,8 +46,8 @@ def test_progress_counts_to_the_total_and_draws_only_when_shown():
 
 
 def test_every_batched_command_shows_progress_with_an_eta_on_a_terminal(tmp_path, monkeypatch):
-    """sweep, gait-map --simulate, a study (named after its file) and optimize each draw one bar on a terminal, counting
-    to their number of runs with the time left (tqdm's ``[elapsed<remaining]``)."""
+    """sweep, gait-map --simulate, two studies (named after their files) and optimize each draw one bar
+    on a terminal, counting to their number of runs with the time left (tqdm's ``[elapsed<remaining]``)."""
     import re
     import sys
 
@@ -60,10 +60,14 @@ def test_every_batched_command_shows_progress_with_an_eta_on_a_terminal(tmp_path
     study.write_text('study = "model_comparison"\nduration = 4.0\noutput_step = 0.05\n[comparison]\n'
                      'cases = [2]\ngaits = ["lateral_undulation"]\naverage_window = [1.0, 3.0]\n'
                      'offset_windows = [[3.0, 3.5]]\nfigures = false\n')
+    added = tmp_path / "added.toml"
+    added.write_text('study = "added_mass"\nduration = 3.0\noutput_step = 0.02\n[added_mass]\ncases = [2]\n'
+                     'gaits = ["lateral_undulation"]\nmu_scale = [1.0]\naverage_window = [1.0, 3.0]\n')
     commands = {"sweep": (["sweep", CO, "--param", "gait.frequency_deg_s=60:120:3", "--set", "duration=3"], 3),
                 "gait map": (["gait-map", CO, "--x", "amplitude=0.03,0.05", "--y", "phase_shift_deg=30,50",
                               "--simulate", "--set", "duration=3", "--set", "metrics.average_from=1"], 8),
                 "study": (["run", str(study)], 4),
+                "added": (["run", str(added)], 2),
                 "optimize": (["optimize", CO, "--param", "gait.phase_shift_deg=20:60", "--set", "duration=3",
                               "--budget", "8", "--popsize", "4"], 8)}
     for label, (argv, n) in commands.items():

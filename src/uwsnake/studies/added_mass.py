@@ -136,12 +136,15 @@ def run_added_mass_study(data: Mapping[str, Any], out_dir: Path, *, jobs: int = 
     study = AddedMassStudy.from_dict(data)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    verbose = sys.stderr.isatty() if verbose is None else verbose
+    from ..progress import enabled, progress
+    verbose = enabled() if verbose is None else verbose
     cells = [(c, g, s) for c in study.cases for g in study.gaits for s in (None,) + study.mu_scales]
     scenarios = [study.run_dict(*cell) for cell in cells]
     t0, t1 = study.average_window
     rows = []
-    for (case, gait, scale), sc, out in zip(cells, scenarios, run_cells(scenarios, block_outputs=False)):
+    with progress(total=len(scenarios), desc=study.name) as bar:       # rate and ETA on a terminal
+        outcomes = run_cells(scenarios, block_outputs=False, on_done=bar.update)
+    for (case, gait, scale), sc, out in zip(cells, scenarios, outcomes):
         r = out.result
         ok = r.status == "ok" and r.t[-1] >= t1
         rows.append({"case": case, "gait": gait, "mu_scale": 0.0 if scale is None else scale,

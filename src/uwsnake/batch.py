@@ -27,7 +27,7 @@ from .runner import RunOutcome, finish_run
 from .scenarios import RunScenario, build_loop, load_scenario_data
 from .scenarios.reader import ScenarioError, apply_override
 from .sim.fuse import fuse, unfusable_reason
-from .sim.simulate import simulate
+from .sim.simulate import COMPILED_METHODS, simulate
 
 __all__ = ["simulate_batch", "BatchRun", "expand_grid", "outcomes_dataset"]
 
@@ -151,7 +151,7 @@ def run_cells(scenarios: Sequence[RunScenario], *, block_outputs: bool = True, w
     single: list[int] = []
     modules: dict[str, Any] = {}
     for i, (sc, loop) in enumerate(zip(scenarios, loops)):
-        if unfusable_reason(loop) is not None or sc.solver.method not in ("RK45", "BDF"):
+        if unfusable_reason(loop) is not None or sc.solver.method not in COMPILED_METHODS:
             single.append(i)
             continue
         compiled.append((i, _robot_task(sc, _fused(loop, modules))))

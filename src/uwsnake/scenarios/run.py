@@ -27,7 +27,7 @@ from ..params import PropulsionWarning, RobotParameters, robot_from_mapping
 from ..registry import (JOINT_CONTROLLERS, MODELS, STACK_TABLES, STACKS, StackContext, StackEntry, choose_component,
                         register_model, select_stack)
 from ..sim.blocks import ClosedLoop
-from ..sim.simulate import BACKENDS, SOLVERS, SolverOptions
+from ..sim.simulate import BACKENDS, COMPILED_METHODS, METHODS, SolverOptions
 from .guidance import HardwareSpec, ObserverSpec, read_hardware
 from .reader import ScenarioError, TableReader
 
@@ -258,7 +258,7 @@ class RunScenario:
         # and more accurate there (docs/thesis-decisions.md). Elsewhere Dormand-Prince (ode45).
         hw_raw = data.get("hardware", {})
         hw_on = isinstance(hw_raw, Mapping) and bool(hw_raw) and hw_raw.get("enabled", True) is True
-        method = sol.choice("method", tuple(SOLVERS), "BDF" if joint.options.get("stiff") and not hw_on else "RK45")
+        method = sol.choice("method", METHODS, "BDF" if joint.options.get("stiff") and not hw_on else "RK45")
         backend = sol.choice("backend", BACKENDS, "auto")
         solver = SolverOptions(method=method, rtol=sol.number("rtol", 1e-5, gt=0, lt=1),
                                atol=sol.number("atol", 1e-5, gt=0, lt=1),
@@ -267,9 +267,9 @@ class RunScenario:
                                max_evaluations=sol.number("max_evaluations", None, integer=True, gt=0),
                                max_wall_time=_limit(sol, "max_wall_time", 600.0),
                                divergence_speed=_limit(sol, "divergence_speed", 100.0))
-        if backend == "compiled" and method not in ("RK45", "BDF"):
-            raise ScenarioError(f"solver.backend = 'compiled': needs solver.method = 'RK45' or 'BDF' (the compiled "
-                                f"integrators; got {method!r})")
+        if backend == "compiled" and method not in COMPILED_METHODS:
+            raise ScenarioError(f"solver.backend = 'compiled': needs solver.method = one of "
+                                f"{', '.join(COMPILED_METHODS)} (the compiled integrators; got {method!r})")
         sol.finish()
 
         fl = top.table("fluid")

@@ -529,9 +529,10 @@ class FusedLoop:
         head = _HEADER.format(blocks=", ".join(f"{b.name} ({type(b).__name__})" for b in loop.order),
                               fingerprint=package_fingerprint())
         consts = [f"NS = {max(self.layout.n_signals, 1)}", f"NG = {max(self.layout.n_gather, 1)}"]
+        from .rosenbrock import ros_source
         from .stiff import bdf_source
         self.source = "\n".join([head, *dict.fromkeys(imports), "", *consts, "", "",
-                                 *body, _INTEGRATOR, bdf_source()])
+                                 *body, _INTEGRATOR, bdf_source(), ros_source()])
         self.module = compile_source(self.source, prefix="loop")
         self._ext = np.zeros(1)
         self._s = np.empty(max(self.layout.n_signals, 1))
@@ -616,7 +617,7 @@ class FusedLoop:
 
     # ------------------------------------------------------------------ simulation
     #: the solver methods with a compiled integrator
-    COMPILED_METHODS = ("RK45", "BDF")
+    COMPILED_METHODS = ("RK45", "BDF", "ROS34PW2")
 
     def segments(self, t_start: float, t_final: float):
         """``(seg_t, seg_due, due_table)``: the integration segments between breakpoints and sample
@@ -662,7 +663,8 @@ class FusedLoop:
                           discrete=Z[:1].copy(), discrete_names=loop.discrete_state_names)
         seg_t, seg_due, due_table = self.segments(t_start, t_final)
         method = self._method(solver)
-        integrate = self.module.integrate if method == "RK45" else self.module.integrate_bdf
+        integrate = {"RK45": self.module.integrate, "BDF": self.module.integrate_bdf,
+                     "ROS34PW2": self.module.integrate_ros}[method]      # sim/stiff.py, sim/rosenbrock.py
         info = np.zeros(4)
         y_last = np.zeros(x.size)
         ctl = np.zeros(2)                      # [stop request, run began] (sim/guards.py)

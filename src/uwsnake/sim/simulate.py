@@ -18,6 +18,9 @@ __all__ = ["SolverOptions", "Result", "simulate", "runs_compiled", "SOLVERS", "B
 
 BACKENDS = ("auto", "compiled", "python")
 SOLVERS = {"RK45": RK45, "RK23": RK23, "DOP853": DOP853, "LSODA": LSODA, "BDF": BDF, "Radau": Radau}
+#: methods with a compiled integrator (sim/fuse.py, sim/stiff.py, sim/rosenbrock.py); ROS34PW2 has no SciPy twin
+COMPILED_METHODS = ("RK45", "BDF", "ROS34PW2")
+METHODS = (*SOLVERS, "ROS34PW2")
 
 
 @dataclass(frozen=True)
@@ -57,8 +60,8 @@ class SolverOptions:
     divergence_speed: float = 100.0
 
     def __post_init__(self) -> None:
-        if not isinstance(self.method, str) or self.method not in SOLVERS:
-            raise ValueError(f"solver.method = {self.method!r}: must be one of {', '.join(SOLVERS)}")
+        if not isinstance(self.method, str) or self.method not in METHODS:
+            raise ValueError(f"solver.method = {self.method!r}: must be one of {', '.join(METHODS)}")
         if not isinstance(self.backend, str) or self.backend not in BACKENDS:
             raise ValueError(f"solver.backend = {self.backend!r}: must be one of {', '.join(BACKENDS)}")
         for key in ("rtol", "atol"):
@@ -153,9 +156,9 @@ def simulate(loop: ClosedLoop, t_final: float, *, t_start: float = 0.0, output_s
     good step with ``status = "failed"`` and a message giving time and cause.
 
     Backends: a loop whose blocks all have compiled kernels is fused into one compiled
-    right-hand side (:mod:`uwsnake.sim.fuse`); with ``method = "RK45"`` or ``"BDF"`` a compiled
-    integrator runs the whole simulation (Dormand–Prince 5(4), or the variable-order BDF of
-    :mod:`uwsnake.sim.stiff` for stiff loops), with another method SciPy's solver is fed by the
+    right-hand side (:mod:`uwsnake.sim.fuse`); with ``method = "RK45"``, ``"BDF"`` or ``"ROS34PW2"`` a
+    compiled integrator runs the whole simulation (Dormand–Prince 5(4), the variable-order BDF of
+    :mod:`uwsnake.sim.stiff`, or the Rosenbrock-W method of :mod:`uwsnake.sim.rosenbrock`), with another method SciPy's solver is fed by the
     fused right-hand side. ``backend = "python"`` (or a loop with Python-only blocks) evaluates the blocks one by one.
 
     Parameters
@@ -212,6 +215,9 @@ def simulate(loop: ClosedLoop, t_final: float, *, t_start: float = 0.0, output_s
                 return res
         elif solver.backend == "compiled":
             raise ValueError(f"solver.backend = 'compiled': not available for this run: {reason}")
+    if solver.method not in SOLVERS:
+        why = "solver.backend = 'python'" if solver.backend == "python" else reason
+        raise ValueError(f"solver.method = {solver.method!r}: needs the fused compiled loop, not available here ({why})")
     if fused is not None:
         rhs, upd = fused.rhs_function(), fused.update_function(t_start)
     else:
@@ -240,7 +246,7 @@ def runs_compiled(loop: ClosedLoop, solver: SolverOptions) -> bool:
     """Whether :func:`simulate` runs ``loop`` wholly in a compiled integrator (no Python inside
     the run: a Ctrl-C is acted on at its next accepted step through the stop flag of
     :func:`uwsnake.sim.guards.run_watched`)."""
-    if solver.backend == "python" or solver.method not in ("RK45", "BDF"):
+    if solver.backend == "python" or solver.method not in COMPILED_METHODS:
         return False
     from . import fuse
     return fuse.unfusable_reason(loop) is None

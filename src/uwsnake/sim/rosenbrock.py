@@ -89,7 +89,6 @@ ROS_INTEGRATOR = '''
 from uwsnake.sim.rosenbrock import ROS_GAMMA, ROS_A, ROS_C, ROS_M, ROS_E, ROS_CI, ROS_GI
 ROS_JAC_AGE = 10.0         # s of simulated time a Jacobian is kept at most
 ROS_JAC_RULE = 1.0         # 1: rebuild when the marginal cost rate exceeds the average one (0: age only)
-ROS_JAC_MAX_FACTOR = 1e-3  # largest relative difference step of a Jacobian column
 ROS_NAN_TRIES = 8          # non-finite stages in a row (each shrinking the step) before status 3
 ROS_FAC_MAX = 5.0
 ROS_FAC_MIN = 0.2
@@ -100,13 +99,7 @@ ROS_SAFETY = 0.9
 def _ros_jac(t, bm, y, f, z, p, ext, s, g, atol, jfac, J, ft, ytmp, fc, fc2):
     """J = df/dy (forward differences, _bdf_jac) and ft = df/dt at (t, y), f = f(t, y).
     Returns (evaluations, ok)."""
-    cnt, ok = _bdf_jac(t, bm, y, f, z, p, ext, s, g, atol, jfac, J, ytmp, fc, fc2)
-    for j in range(y.shape[0]):
-        # num_jac multiplies the step factor of a column without effect (a state nothing depends
-        # on, e.g. a position far from any obstacle) by 10 at every call: rebuilt often, it would
-        # grow without bound and perturb that state by metres. The cap keeps it a perturbation.
-        if jfac[j] > ROS_JAC_MAX_FACTOR:
-            jfac[j] = ROS_JAC_MAX_FACTOR
+    cnt, ok = _bdf_jac(t, bm, y, f, z, p, ext, s, g, atol, jfac, J, ytmp, fc, fc2)   # step factor capped there
     if not ok:
         return cnt, False
     dt = 1.4901161193847656e-08 * max(1.0, abs(t))
@@ -336,7 +329,7 @@ def ros_source(**constants) -> str:
         name = "ROS_" + key.upper()
         idx = src.find(f"\n{name} = ")
         if idx < 0:
-            raise ValueError(f"ros_source: unknown constant {key!r}; allowed: jac_age, jac_rule, jac_max_factor, nan_tries, fac_max, fac_min, safety")
+            raise ValueError(f"ros_source: unknown constant {key!r}; allowed: jac_age, jac_rule, nan_tries, fac_max, fac_min, safety")
         end = src.find("\n", idx + 1)
         src = src[:idx] + f"\n{name} = {float(value)!r}" + src[end:]
     return src

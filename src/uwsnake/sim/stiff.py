@@ -42,6 +42,10 @@ Differences from SciPy, none of which changes the method's accuracy:
 * a non-finite derivative in a Newton iteration ends the run with status 3 (SciPy would treat it
   as a failed iteration and halve the step; the uwsnake SciPy path stops there too, because its
   right-hand-side wrapper raises on a non-finite derivative);
+* the per-column step factor of the Jacobian is capped at 1e-3 (of ``max(atol, |y_j|)``):
+  SciPy multiplies it by 10 at every Jacobian for a column without effect, without bound;
+  rebuilt often, it perturbed ``p_x`` of ``setbased-vhc`` by 1e159 m and a kernel returned NaN
+  (the failure of its tight-tolerance run at t ≈ 70.3 s; docs/stiff.md);
 * the first Jacobian of a segment reuses the derivative already evaluated at the segment start
   (SciPy evaluates it again) — one evaluation fewer per segment;
 * with ``KEEP_JACOBIAN`` (a constant of the generated module, default on;
@@ -75,6 +79,7 @@ _JAC_DIFF_REJECT = _BDF_EPS ** 0.875
 _JAC_DIFF_SMALL = _BDF_EPS ** 0.75
 _JAC_DIFF_BIG = _BDF_EPS ** 0.25
 _JAC_MIN_FACTOR = 1e3 * _BDF_EPS
+_JAC_MAX_FACTOR = 1e-3
 
 
 @njit
@@ -234,6 +239,11 @@ def _bdf_jac(t, bm, y, f, z, p, ext, s, g, threshold, factor, J, ytmp, fc, fc2):
             factor[j] *= 0.1
         if factor[j] < _JAC_MIN_FACTOR:
             factor[j] = _JAC_MIN_FACTOR
+        elif factor[j] > _JAC_MAX_FACTOR:
+            # not in SciPy: the factor of a column without effect (a state nothing depends on at
+            # the moment) grows 10 x per Jacobian without bound; rebuilt often (tight tolerances),
+            # it reached 1e159 and the perturbed state made a kernel return NaN (docs/stiff.md)
+            factor[j] = _JAC_MAX_FACTOR
     return cnt, True
 
 

@@ -38,7 +38,7 @@ def _pairs(a, b):
 
 def tolerance(name: str, key: str, index, value: float) -> float:
     entry = TIGHT_BASE.get(name, {})
-    # a tight run that did not finish (setbased-vhc: docs/reliability.md) gives no error estimate
+    # a tight run that did not finish gives no error estimate (setbased-vhc did, until the fix in docs/reliability.md)
     tight = entry.get("metrics", {}).get(key) if entry.get("status", "ok") == "ok" else None
     err = 0.0
     if tight is not None and (index is None or index < len(tight)):

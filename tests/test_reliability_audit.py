@@ -83,3 +83,24 @@ def test_absurd_vhc_gains_diverge_at_once_naming_the_quantity():
         res = _failed(run)
         assert res.message.startswith("diverged at t = ") and "rad/s left its range" in res.message, res.message
         assert res.t[-1] < 1.0
+
+
+@pytest.mark.parametrize("override, needle", [
+    # the drag of a 1e300 m/s current overflows inside the model: the joint law's torques are the
+    # first signal that is not finite
+    ("current.velocity=[1e300, 0]", "the signal u is not finite"),
+    # 1e-30 kg links: finite but absurd accelerations at the start, then an overflow
+    ("robot.link_mass=1e-30", "far beyond any motion of the robot: check the parameters"),
+])
+def test_non_finite_derivative_says_where_it_came_from(override, needle):
+    """Issue 15, section 6: a run whose derivative overflows says what the last accepted state
+    shows (the first non-finite signal, or an absurd derivative naming its state), not only
+    "the derivative became non-finite"."""
+    from uwsnake.runner import simulate_scenario
+    from uwsnake.scenarios import RunScenario, load_scenario_data
+    _, data = load_scenario_data("showcase", [override, "duration=1"])
+    out = simulate_scenario(RunScenario.from_dict(data, name="showcase"))
+    assert out.result.status == "failed"
+    assert "the derivative became non-finite" in out.result.message and needle in out.result.message, \
+        out.result.message
+    assert out.result.t[0] == 0.0 and len(out.result.t) >= 1       # what was computed is kept

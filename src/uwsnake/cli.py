@@ -93,7 +93,7 @@ def _run_one(args, source: str, out: Path) -> int:
         print(f"uwsnake: {outcome.result.message}; outputs in {out}/ (summary.json: status \"interrupted\")",
               file=sys.stderr)
         return 130
-    _print_warnings(outcome.warnings)
+    _print_warnings([w for w in outcome.warnings if w not in sc.warnings])   # the scenario's: printed above
     if outcome.ok:
         m = outcome.metrics
         n_w = len(outcome.warnings)

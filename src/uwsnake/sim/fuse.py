@@ -738,7 +738,7 @@ class FusedLoop:
                             stop=ctl[0], guards=guards, max_rhs=max_rhs)
 
     def _result(self, code, info, y_last, error, t_grid, X, Z, method, solver, *, stop=0.0, guards=(),
-                max_rhs=None):
+                max_rhs=None, params=None):
         """The :class:`~uwsnake.sim.simulate.Result` of one integration from its status and info."""
         from .simulate import Result, _bad, _too_many, _wall_time_message
         names = self.loop.state_names
@@ -762,12 +762,45 @@ class FusedLoop:
             message = f"state {_bad(names, y_last)} became non-finite at t = {t_reached:.6g} s"
         elif code == 3:
             message = (f"solver {method} failed at t = {t_reached:.6g} s: the derivative became non-finite "
-                       "(the state left the model's domain or overflowed)")
+                       "(the state left the model's domain or overflowed)"
+                       + self._nonfinite_diagnosis(t_reached, y_last, Z[max(filled - 1, 0)],
+                                                   self.params if params is None else params))
         elif code == 4:
             message = _too_many(solver, t_reached, max_rhs, float(t_grid[0]))
         return Result(t=t_grid[:filled].copy(), states=X[:filled].copy(), state_names=names,
                       status=status, message=message, n_rhs=n_rhs,
                       discrete=Z[:filled].copy(), discrete_names=self.loop.discrete_state_names)
+
+    def _nonfinite_diagnosis(self, t: float, x, z, p) -> str:
+        """What a failed run's last accepted state says about a non-finite derivative: the first
+        signals (in evaluation order) that are not finite there, else the non-finite derivatives,
+        else the largest derivative relative to its state (an overflow building up, e.g. from a
+        parameter many orders of magnitude off). Never raises ("" when nothing can be said)."""
+        try:
+            x = np.ascontiguousarray(x, dtype=np.float64)
+            z = np.ascontiguousarray(z, dtype=np.float64)
+            p = np.ascontiguousarray(p, dtype=np.float64)
+            sig, g, dx = np.empty_like(self._s), np.empty_like(self._g), np.empty(x.size)
+            with np.errstate(all="ignore"):
+                self.module.signals(float(t), x, z, p, self._ext, sig, g)
+                self.module.rhs(float(t), x, z, p, self._ext, sig, g, dx)
+            bad = [name for name, (o, n) in sorted(self.layout.signals.items(), key=lambda kv: kv[1][0])
+                   if not np.all(np.isfinite(sig[o:o + n]))]
+            names = self.loop.state_names
+            if bad:
+                return f"; at the last accepted state the signal {', '.join(bad[:3])} is not finite"
+            nonfin = [names[i] for i in np.flatnonzero(~np.isfinite(dx))]
+            if nonfin:
+                return f"; at the last accepted state the derivative of {', '.join(nonfin[:3])} is not finite"
+            if dx.size:
+                scale = np.maximum(np.abs(x), 1.0)
+                i = int(np.argmax(np.abs(dx) / scale))
+                if abs(dx[i]) > 1e6 * scale[i]:
+                    return (f"; at the last accepted state d({names[i]})/dt = {dx[i]:.3g}, far beyond any motion "
+                            "of the robot: check the parameters that set it (a value many orders of magnitude off)")
+        except Exception:                      # noqa: BLE001 - a diagnosis must never hide the failure
+            pass
+        return ""
 
     def simulate_batch(self, params, x0, z0, t_final: float, *, t_start: float = 0.0, output_step: float = 0.01,
                        solver=None, workers: int | None = None) -> list:
@@ -844,7 +877,7 @@ class FusedLoop:
                 except Exception as exc:       # a kernel raised (an input outside its domain)
                     code, error = -1, f"{type(exc).__name__}: {exc}"
                 return self._result(code, info, y_last, error, t_grid, X, Z, method, solver, stop=ctl[r, 0],
-                                    guards=guards, max_rhs=max_rhs)
+                                    guards=guards, max_rhs=max_rhs, params=P[r])
             finally:
                 done[r] = True
 

@@ -37,6 +37,7 @@ import numpy as np
 
 from ..models.base import PLANT_HEADER, plant_header, plant_orientation, plant_velocity
 from ..sim.kernel import Kernel, KernelBlock, njit
+from ._adaptive_generated import g2_tanh
 
 __all__ = ["FilteredAbsoluteVelocitySensors", "DesignGaitMap", "AccelerationLimiter", "offset_limit",
            "joint_angle_scale", "filtered_velocity_outputs", "filtered_velocity_derivatives", "design_gait_map_outputs",
@@ -132,12 +133,10 @@ def design_gait_map_outputs(t, x, z, u, p, y):  # pragma: no cover - compiled
     pm = p[1]
     k0 = p[2]
     lam, ld, phi0, dphi0, ul, uphi = u[0], u[1], u[2], u[3], u[4], u[5]
-    th = math.tanh(phi0 / pm)
-    s1 = 1.0 - th * th                       # g2'
-    s2 = -2.0 * th * s1 / pm                 # g2''
-    off = k0 * pm * th
-    doff = k0 * s1 * dphi0
-    ddoff = k0 * (s2 * dphi0 * dphi0 + s1 * uphi)
+    g0, g1, g2 = g2_tanh(phi0, pm)           # g2, g2', g2'' of Section 5.4.1
+    off = k0 * g0
+    doff = k0 * g1 * dphi0
+    ddoff = k0 * (g2 * dphi0 * dphi0 + g1 * uphi)
     for i in range(k):
         a = p[3 + i]
         arg = lam + p[3 + k + i]

@@ -782,8 +782,7 @@ class FusedLoop:
             p = np.ascontiguousarray(p, dtype=np.float64)
             sig, g, dx = np.empty_like(self._s), np.empty_like(self._g), np.empty(x.size)
             with np.errstate(all="ignore"):
-                self.module.signals(float(t), x, z, p, self._ext, sig, g)
-                self.module.rhs(float(t), x, z, p, self._ext, sig, g, dx)
+                self.module.rhs(float(t), x, z, p, self._ext, sig, g, dx)     # fills the signals too
             bad = [name for name, (o, n) in sorted(self.layout.signals.items(), key=lambda kv: kv[1][0])
                    if not np.all(np.isfinite(sig[o:o + n]))]
             names = self.loop.state_names

@@ -33,6 +33,10 @@ STATUS = {0: "ok", 1: "step size too small", 2: "non-finite state", 3: "non-fini
           4: "too many evaluations", -1: "a kernel raised"}
 
 
+#: The compiled integrators of a fused module an environment can step with (solver.method -> function).
+COMPILED_METHODS = {"RK45": "integrate", "BDF": "integrate_bdf", "ROS34PW2": "integrate_ros"}
+
+
 class EnvConfigError(ScenarioError):
     """A bad environment option: one line naming the option, the value and what is allowed."""
 
@@ -53,10 +57,13 @@ class LoopStepper:
         reason = unfusable_reason(loop)
         if reason is not None:
             raise EnvConfigError(f"the environment's loop cannot be compiled: {reason}")
+        if solver.method not in COMPILED_METHODS:
+            raise EnvConfigError(f"option solver.method = {solver.method!r}: an environment steps with a compiled "
+                                 f"integrator, one of {', '.join(map(repr, COMPILED_METHODS))}")
         self.loop = loop
         self.fused: FusedLoop = fuse(loop)
         self.module = self.fused.module
-        self.integrate = self.module.integrate if solver.method == "RK45" else self.module.integrate_bdf
+        self.integrate = getattr(self.module, COMPILED_METHODS[solver.method])
         self.solver = solver
         self.dt = float(dt)
         self.params = self.fused.params.copy()
@@ -71,7 +78,11 @@ class LoopStepper:
         self._seg = np.zeros(2)
         self._seg_due = np.full(1, -1, dtype=np.int64)
         self._due = np.zeros((1, 1), dtype=np.bool_)
-        self._info = np.zeros(4)
+        # info[4:]: what the integrator carries from one period to the next (RK45: the proposed step;
+        # ROS34PW2: the step and the kept Jacobian; all 0 after a reset: start afresh); BDF restarts
+        from ..sim.rosenbrock import ros_carry_size
+        self._info = np.zeros({"RK45": 5, "ROS34PW2": ros_carry_size(n)}.get(solver.method, 4))
+        self._tv = np.zeros(1)                  # t, in an array so that a BatchStepper can advance it compiled
         self._ylast = np.zeros(n)
         self._ext = np.zeros(1)
         self._s = np.empty(max(self.fused.layout.n_signals, 1))
@@ -87,6 +98,7 @@ class LoopStepper:
         if params is not None:
             self.params[:] = params
         self.t = 0.0
+        self._info[4:] = 0.0                    # a new episode: nothing carried in
         if not hasattr(self, "x"):
             self.x = np.empty(len(self.loop.state_names))
             self.z = np.empty(len(self.loop.discrete_state_names))
@@ -104,7 +116,8 @@ class LoopStepper:
         X[0] = self.x
         self._Z[0] = self.z
         args = self._packed
-        if args is None or args[0] is not self.x or args[1] is not self.z or args[2] is not self.params:
+        if (args is None or args[0] is not self.x or args[1] is not self.z or args[2] is not self.params
+                or args[14] is not self._info):
             args = self._packed = integrator_args(      # packed once (again if a BatchStepper took the rows)
                 x0=self.x, z=self.z, p=self.params, ext=self._ext, seg_t=seg, seg_due=self._seg_due,
                 due_table=self._due, t_grid=seg, X=X, Z=self._Z, max_rhs=self._max_rhs, info=self._info,
@@ -117,6 +130,15 @@ class LoopStepper:
             self.x[:] = X[1]
         self.t = t1
         return int(code)
+
+    @property
+    def t(self) -> float:
+        """The time of :attr:`x` (s)."""
+        return float(self._tv[0])
+
+    @t.setter
+    def t(self, value: float) -> None:
+        self._tv[0] = value
 
     def signal_index(self, name: str) -> slice:
         o, n = self.fused.layout.signals[name]
@@ -151,10 +173,14 @@ def batch_signals(X, Z, P, ext, T, idx, S):
 
 @njit(nogil=True)
 def batch_advance(lo, hi, X, Z, P, ext, T, dt, seg_due, due, Xo, Zo, rtol, atol, max_step, max_rhs, info, ylast,
-                  codes, ctl, guard):
-    """Advance robots lo..hi-1 over [T[r], T[r] + dt]; rows of X updated in place, codes[r] the status."""
+                  codes, ctl, guard, skip):
+    """Advance robots lo..hi-1 over [T[r], T[r] + dt]: rows of X updated in place, T[r] += dt, codes[r] the
+    status; a robot with skip[r] (its episode ended: it is reset next) is left as it is, status 0."""
     seg = np.empty(2)
     for r in range(lo, hi):
+        if skip[r]:
+            codes[r] = 0
+            continue
         seg[0] = T[r]
         seg[1] = T[r] + dt
         for i in range(X.shape[1]):
@@ -164,6 +190,7 @@ def batch_advance(lo, hi, X, Z, P, ext, T, dt, seg_due, due, Xo, Zo, rtol, atol,
         if code == 0:
             for i in range(X.shape[1]):
                 X[r, i] = Xo[r, 1, i]
+        T[r] = seg[1]
 '''
 
 
@@ -185,7 +212,7 @@ class BatchStepper:
             if st.fused.source != src or st.dt != first.dt or st.solver != first.solver:
                 raise ValueError("BatchStepper: every environment must have the same loop structure, "
                                  "control period and solver")
-        integrator = "integrate" if first.solver.method == "RK45" else "integrate_bdf"
+        integrator = COMPILED_METHODS[first.solver.method]
         lay = first.fused.layout
         call = integrator_call_source("integrate", x0="X[r]", z="Z[r]", p="P[r]", ext="ext", seg_t="seg",
                                       seg_due="seg_due", due_table="due", t_grid="seg", X="Xo[r]", Z="Zo[r]",
@@ -201,13 +228,15 @@ class BatchStepper:
         self.params = np.stack([st.params for st in steppers])
         self.x = np.stack([st.x for st in steppers])
         self.z = np.stack([st.z for st in steppers]).reshape(B, nz)
+        self.t = np.array([st.t for st in steppers])
+        self._info = np.stack([st._info for st in steppers])     # info[r, 4]: robot r's carried step
         for r, st in enumerate(steppers):
             st.params, st.x, st.z = self.params[r], self.x[r], self.z[r]
-        self.t = np.zeros(B)
+            st._tv, st._info = self.t[r:r + 1], self._info[r]
+        self.skip = np.zeros(B, dtype=np.bool_)
         self.dt = first.dt
         self._Xo = np.empty((B, 2, n))
         self._Zo = np.empty((B, 2, nz))
-        self._info = np.zeros((B, 4))
         self._ylast = np.zeros((B, n))
         self.codes = np.zeros(B, dtype=np.int64)
         self._seg_due = np.full(1, -1, dtype=np.int64)
@@ -229,25 +258,21 @@ class BatchStepper:
         lo, hi = chunk
         self.module.batch_advance(lo, hi, self.x, self.z, self.params, self._ext, self.t, self.dt, self._seg_due,
                                   self._due, self._Xo, self._Zo, *self._args, self._info, self._ylast, self.codes,
-                                  self._ctl, self._guard)
+                                  self._ctl, self._guard, self.skip)
 
     def advance(self) -> np.ndarray:
-        """Advance every robot one period from its own time; returns the status codes (B,)."""
-        for r, st in enumerate(self.steppers):
-            self.t[r] = st.t
+        """Advance every robot one period from its own time (:attr:`t`, shared with the steppers) except those
+        flagged in :attr:`skip`; returns the status codes (B,)."""
         if self._pool is None:
             for c in self._chunks:
                 self._run(c)
         else:
             list(self._pool.map(self._run, self._chunks))
-        for r, st in enumerate(self.steppers):
-            st.t = float(self.t[r]) + self.dt
         return self.codes
 
     def signals(self, idx: np.ndarray, out: np.ndarray) -> np.ndarray:
         """The signal-buffer entries ``idx`` of every robot at its current time and state (one compiled call)."""
-        t = np.array([st.t for st in self.steppers])
-        self.module.batch_signals(self.x, self.z, self.params, self._ext, t, idx, out)
+        self.module.batch_signals(self.x, self.z, self.params, self._ext, self.t, idx, out)
         return out
 
     def close(self) -> None:

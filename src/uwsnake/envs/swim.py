@@ -145,15 +145,13 @@ class SwimEnv(UWSnakeEnv):
         rew = speed - e0.opts["power_cost"] * power
         m = len(e0.obs_index)
         b.signals(e0.obs_index, vec._obs[:, :m])
-        t = np.array([st.t for st in b.steppers])
+        t = b.t
         vec._obs[:, m] = np.sin(e0._omega * t)
         vec._obs[:, m + 1] = np.cos(e0._omega * t)
         failed = codes != 0
         rew[failed] = -1.0
         vec._obs[failed] = 0.0
-        vec._steps += 1
-        for i, e in enumerate(vec.envs):
-            e._steps = int(vec._steps[i])
+        vec._steps += 1                          # the step counts of the robots (their envs' _steps are not kept)
         trunc = (vec._steps >= e0.opts["episode_steps"]) & ~failed
         return rew, failed, trunc
 

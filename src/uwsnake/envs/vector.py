@@ -76,6 +76,7 @@ class UWSnakeVectorEnv(VectorEnv):
 
     def step(self, actions):
         actions = np.asarray(actions)
+        self.batch.skip[:] = self._autoreset      # robots reset now are not integrated first
         if self._batch_step is not None:          # observations and rewards on the batch arrays
             self._rew[:], self._term[:], self._trunc[:] = self._batch_step(self, actions)
             for i in np.nonzero(self._autoreset)[0]:

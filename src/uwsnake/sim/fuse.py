@@ -403,7 +403,10 @@ def integrate(x0, z, p, ext, seg_t, seg_due, due_table, t_grid, X, Z, rtol, atol
     Discrete updates (row seg_due[i] of due_table) at segment starts that are sample instants.
     Each segment after the first starts with the step proposed when the previous one's last step
     was clipped to its end (h_carry), at most half the segment; the first with SciPy's
-    select_initial_step.
+    select_initial_step, unless info has a fifth entry: then info[4] > 0 is a step carried in
+    from the caller's previous call (the first step, at most the first segment), and on success
+    info[4] receives the step proposed at the end (a caller advancing period by period,
+    uwsnake.envs; info[4] = 0: select afresh).
     Fills X, Z on t_grid; info = [filled, t reached, n_rhs, status]. Returns the status:
     0 ok, 1 step too small, 2 non-finite state, 3 non-finite derivative, 4 too many evaluations,
     5 stop requested through ctl, 6 a guarded quantity left its range (see _guard).
@@ -422,8 +425,10 @@ def integrate(x0, z, p, ext, seg_t, seg_due, due_table, t_grid, X, Z, rtol, atol
     n_rhs = 0
     filled = 1
     t = seg_t[0]
+    carry = info.shape[0] > 4
+    h_carry = info[4] if carry else 0.0
+    h_out = h_carry
     _start(t, info, ctl)
-    h_carry = 0.0
     for seg in range(seg_t.shape[0] - 1):
         a = seg_t[seg]
         b = seg_t[seg + 1]
@@ -439,7 +444,8 @@ def integrate(x0, z, p, ext, seg_t, seg_due, due_table, t_grid, X, Z, rtol, atol
         if not _finite(f):
             return _stop(info, filled, t, n_rhs, 3)
         if h_carry > 0.0:                  # a restart: the step proposed before the segment end, at most
-            h_abs = _pymin(h_carry, 0.5 * abs(b - a))      # half the segment (docs/kernels.md)
+            h_abs = _pymin(h_carry, (1.0 if carry and seg == 0 else 0.5) * abs(b - a))   # half the segment
+            # (docs/kernels.md); a step carried in by the caller at most the whole segment (docs/envs.md)
         else:
             h_abs = _initial_step(t, bm, y, f, z, p, ext, s, g, ytmp, y_new, scale, rtol, atol, abs(b - a), max_step, 4)
             n_rhs += 1
@@ -455,6 +461,7 @@ def integrate(x0, z, p, ext, seg_t, seg_due, due_table, t_grid, X, Z, rtol, atol
             step_rejected = False
             t_new = t
             h = 0.0
+            clipped = False
             while not step_accepted:
                 if not (h_abs >= min_step):
                     return _stop(info, filled, t, n_rhs, 1)
@@ -462,9 +469,11 @@ def integrate(x0, z, p, ext, seg_t, seg_due, due_table, t_grid, X, Z, rtol, atol
                     return _stop(info, filled, t, n_rhs, 4)
                 h = h_abs
                 t_new = t + h
+                clipped = False
                 if t_new - b > 0.0:
                     t_new = b
                     h_carry = h_abs
+                    clipped = True
                 h = t_new - t
                 h_abs = abs(h)
                 for i in range(n):
@@ -513,6 +522,7 @@ def integrate(x0, z, p, ext, seg_t, seg_due, due_table, t_grid, X, Z, rtol, atol
                 for i in range(n):
                     y_last[i] = y_new[i]
                 return _stop(info, filled, t_new, n_rhs, 2)
+            h_out = h_carry if clipped else h_abs    # the proposal for a step after this one
             hi = filled
             while hi < n_out and t_grid[hi] <= t_new + 1e-12:
                 hi += 1
@@ -543,6 +553,8 @@ def integrate(x0, z, p, ext, seg_t, seg_due, due_table, t_grid, X, Z, rtol, atol
             code = _guard(y, ctl, guard, y_last)
             if code != 0:
                 return _stop(info, filled, t, n_rhs, code)
+    if carry:
+        info[4] = h_out
     return _finish(filled, t, n_rhs, y, z, X, Z, info)
 '''
 

@@ -53,7 +53,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["ROS_INTEGRATOR", "ros_source", "ROS_GAMMA", "ROS_ALPHA", "ROS_GAMMA_MATRIX", "ROS_B", "ROS_BHAT",
+__all__ = ["ROS_INTEGRATOR", "ros_source", "ros_carry_size", "ROS_CARRY_BASE", "ROS_GAMMA", "ROS_ALPHA", "ROS_GAMMA_MATRIX", "ROS_B", "ROS_BHAT",
            "ROS_A", "ROS_C", "ROS_M", "ROS_E", "ROS_CI", "ROS_GI"]
 
 # ROS34PW2 (Rang & Angermann 2005, Table 4.1): alpha_ij, gamma_ij, b_i, b^_i in the form
@@ -86,7 +86,7 @@ ROS_INTEGRATOR = '''
 # ---------------------------------------------------------------------------- compiled ROS34PW2
 # (uwsnake.sim.rosenbrock; uses _f, _finite, _rms, _start, _stop, _guard, _finish, _segment_start,
 # _initial_step of the Dormand-Prince part and _bdf_jac, _bdf_lu, _bdf_lu_solve of the BDF part)
-from uwsnake.sim.rosenbrock import ROS_GAMMA, ROS_A, ROS_C, ROS_M, ROS_E, ROS_CI, ROS_GI
+from uwsnake.sim.rosenbrock import ROS_GAMMA, ROS_A, ROS_C, ROS_M, ROS_E, ROS_CI, ROS_GI, ROS_CARRY_BASE
 ROS_JAC_AGE = 10.0         # s of simulated time a Jacobian is kept at most
 ROS_JAC_RULE = 1.0         # 1: rebuild when the marginal cost rate exceeds the average one (0: age only)
 ROS_NAN_TRIES = 8          # non-finite stages in a row (each shrinking the step) before status 3
@@ -116,6 +116,32 @@ def _ros_jac(t, bm, y, f, z, p, ext, s, g, atol, jfac, J, ft, ytmp, fc, fc2):
     return cnt, True
 
 
+@njit
+def _ros_carry(info, n, jfac, ft, J, store, h, have_jac, jac_t, spent):
+    """The state integrate_ros carries from call to call in info[ROS_CARRY_BASE - 4:]: [h, have_jac,
+    jac_t, spent, jfac (n), ft (n), J (n x n)]. store: write it; else read it (returns h, have_jac,
+    jac_t, spent)."""
+    o = ROS_CARRY_BASE
+    if store:
+        info[4] = h
+        info[5] = 1.0 if have_jac else 0.0
+        info[6] = jac_t
+        info[7] = spent
+        for i in range(n):
+            info[o + i] = jfac[i]
+            info[o + n + i] = ft[i]
+            for j in range(n):
+                info[o + 2 * n + i * n + j] = J[i, j]
+        return h, have_jac, jac_t, spent
+    if info[5] != 0.0:
+        for i in range(n):
+            jfac[i] = info[o + i]
+            ft[i] = info[o + n + i]
+            for j in range(n):
+                J[i, j] = info[o + 2 * n + i * n + j]
+    return info[4], info[5] != 0.0, info[6], int(info[7])
+
+
 @njit(nogil=True)
 def integrate_ros(x0, z, p, ext, seg_t, seg_due, due_table, t_grid, X, Z, rtol, atol, max_step, max_rhs, info,
                   y_last, ctl, guard):
@@ -125,6 +151,9 @@ def integrate_ros(x0, z, p, ext, seg_t, seg_due, due_table, t_grid, X, Z, rtol, 
     that are sample instants; fills X, Z on t_grid; info = [filled, t reached, n_rhs, status].
     Returns the status: 0 ok, 1 step too small, 2 non-finite state, 3 non-finite derivative,
     4 too many evaluations, 5 stop requested through ctl, 6 a guarded quantity left its range.
+    With info of ros_carry_size(n) entries the method's state is carried from one call to the
+    next (a caller advancing period by period, uwsnake.envs): info[4:] holds the proposed step,
+    the kept Jacobian, f_t, num_jac's factors and the cost rule's counters (all zero: start afresh).
     """
     n = x0.shape[0]
     n_out = t_grid.shape[0]
@@ -153,8 +182,12 @@ def integrate_ros(x0, z, p, ext, seg_t, seg_due, due_table, t_grid, X, Z, rtol, 
     n_rhs = 0
     filled = 1
     t = seg_t[0]
-    _start(t, info, ctl)
     h_carry = 0.0
+    carry = info.shape[0] == ROS_CARRY_BASE + n * (n + 2)
+    if carry:
+        h_carry, have_jac, jac_t, spent = _ros_carry(info, n, jfac, ft, J, False, 0.0, False, 0.0, 0)
+    h_out = h_carry
+    _start(t, info, ctl)
     for seg in range(seg_t.shape[0] - 1):
         a = seg_t[seg]
         b = seg_t[seg + 1]
@@ -169,8 +202,8 @@ def integrate_ros(x0, z, p, ext, seg_t, seg_due, due_table, t_grid, X, Z, rtol, 
         n_rhs += 1
         if not _finite(f):
             return _stop(info, filled, t, n_rhs, 3)
-        if h_carry > 0.0:
-            h_abs = min(h_carry, 0.5 * abs(b - a))
+        if h_carry > 0.0:             # at most half the segment; carried in by the caller: the whole segment
+            h_abs = min(h_carry, (1.0 if carry and seg == 0 else 0.5) * abs(b - a))
         else:
             h_abs = _initial_step(t, bm, y, f, z, p, ext, s, g, ytmp, f_new, scale, rtol, atol, abs(b - a),
                                   max_step, 2)
@@ -188,6 +221,7 @@ def integrate_ros(x0, z, p, ext, seg_t, seg_due, due_table, t_grid, X, Z, rtol, 
             accepted = False
             t_new = t
             h = 0.0
+            clipped = False
             while not accepted:
                 if not (h_abs >= min_step):
                     return _stop(info, filled, t, n_rhs, 1)
@@ -207,9 +241,11 @@ def integrate_ros(x0, z, p, ext, seg_t, seg_due, due_table, t_grid, X, Z, rtol, 
                     spent = cnt
                     lu_h = -1.0
                 t_new = t + h_abs
+                clipped = False
                 if t_new - b > 0.0:
                     t_new = b
                     h_carry = h_abs
+                    clipped = True
                 h = t_new - t
                 h_abs = abs(h)
                 if h != lu_h:
@@ -280,6 +316,7 @@ def integrate_ros(x0, z, p, ext, seg_t, seg_due, due_table, t_grid, X, Z, rtol, 
                 for i in range(n):
                     y_last[i] = y_new[i]
                 return _stop(info, filled, t_new, n_rhs, 2)
+            h_out = h_carry if clipped else h_abs     # the proposal for a step after this one
             _f(t_new, bm, y_new, z, p, ext, s, g, f_new)
             n_rhs += 1
             spent += 1
@@ -315,8 +352,20 @@ def integrate_ros(x0, z, p, ext, seg_t, seg_due, due_table, t_grid, X, Z, rtol, 
             code = _guard(y, ctl, guard, y_last)
             if code != 0:
                 return _stop(info, filled, t, n_rhs, code)
+    if carry:
+        _ros_carry(info, n, jfac, ft, J, True, h_out, have_jac, jac_t, spent)
     return _finish(filled, t, n_rhs, y, z, X, Z, info)
 '''
+
+
+#: info[4:8] of a carried state are [h, have_jac, jac_t, spent]; then jfac (n), f_t (n), J (n x n)
+ROS_CARRY_BASE = 8
+
+
+def ros_carry_size(n: int) -> int:
+    """The length of an ``info`` array with which ``integrate_ros`` carries its state (step, Jacobian,
+    f_t, difference factors, cost counters) from one call to the next, for a loop of ``n`` states."""
+    return ROS_CARRY_BASE + n * (n + 2)
 
 
 def ros_source(**constants) -> str:

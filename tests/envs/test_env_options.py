@@ -21,7 +21,7 @@ BAD = {
     "robot": ["mamba", {"n_links": 1}],
     "gait": [[30.0], {"amplitude_deg": "a"}],
     "joint_control": [3, {"kp": -1.0}],
-    "solver": [{"method": "Euler"}, {"rtol": 0.0}],
+    "solver": [{"method": "Euler"}, {"rtol": 0.0}, {"method": "LSODA"}],   # LSODA: SciPy's, not compiled
     "action": ["force", 1],
     "render_mode": ["video", 3],
     "control_period": ["0.1", 0.0, math.inf],

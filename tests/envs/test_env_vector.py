@@ -31,8 +31,11 @@ def test_vector_equals_single_envs_and_autoresets(env_id, n_act):
     assert np.all(rv == 0) and not tv.any() and not trv.any()
     first, _ = single.reset()                         # a reset continues the env's random stream
     assert ov.shape == (3, single.observation_space.shape[0]) and np.isfinite(ov).all()
+    assert np.array_equal(ov[1], first)
     ov2, rv2, *_ = vec.step(acts[steps + 1])
     assert np.all(rv2 != 0)
+    o1, r1, *_ = single.step(acts[steps + 1, 1])      # the new episode starts afresh (nothing carried over)
+    assert np.array_equal(ov2[1], o1) and rv2[1] == r1
     vec.close()
 
 

@@ -151,7 +151,11 @@ class UWSnakeEnv(gym.Env):
         return speed * math.cos(ang), speed * math.sin(ang)
 
     def _make_stepper(self, build: Callable[[tuple[float, float]], ClosedLoop]) -> None:
+        from .core import COMPILED_METHODS
         sc = self._scenario()
+        if sc.solver.method not in COMPILED_METHODS:
+            raise EnvConfigError(f"{self.env_id}: option solver.method = {sc.solver.method!r}: an environment steps "
+                                 f"with a compiled integrator, one of {', '.join(map(repr, COMPILED_METHODS))}")
         self.stepper = LoopStepper(build((0.0, 0.0)), sc.solver, self.opts["control_period"])
         self.current_slots = CurrentSlots(build)
         self.solver = sc.solver

@@ -7,15 +7,20 @@ import time
 import numpy as np
 from numba import njit
 from uwsnake.models import ComplexModel, FluidModel
-from uwsnake.models.complex import complex_derivatives
+from uwsnake.models.complex import complex_derivatives, complex_terms, complex_terms_size
 from uwsnake.params import PRESETS
 from uwsnake.currents import VortexCurrent
 
 @njit
 def drive(x, p, u, dx, n):
+    """The plant's whole derivative: its shared term (M, F, ... of (2.18)), then the kernel."""
+    k = u.shape[0]
+    uu = np.empty(k + complex_terms_size(k + 1))
+    uu[:k] = u
     acc = 0.0
-    for k in range(n):
-        complex_derivatives(0.001 * k, x, x[:0], u, p, dx)
+    for j in range(n):
+        complex_terms(0.001 * j, x, p, uu[k:])
+        complex_derivatives(0.001 * j, x, x[:0], uu, p, dx)
         acc += dx[0]
     return acc
 

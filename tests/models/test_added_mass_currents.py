@@ -26,11 +26,8 @@ def random_state(model, rng, *, speed=0.2):
 
 
 def derivatives(model, x, t=0.0, u=None):
-    k = model.compiled()
-    dx = np.empty_like(x)
     u = np.zeros(model.n - 1) if u is None else u
-    k.derivatives(t, x, np.empty(0), u, k.params, dx)
-    return dx
+    return model.derivatives(t, x, {"u": u})      # the kernel with its shared term (M, F, ... at x)
 
 
 # --------------------------------------------------------------------------- added mass

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..models.base import KIND_COMPLEX
-from ..models.complex import COMPLEX_PARAM_HEAD, ComplexModel, complex_dynamics_terms
+from ..models.complex import COMPLEX_PARAM_HEAD, ComplexModel, complex_terms_term
 from ..models.control_oriented import _P_SCALARS as CO_P_SCALARS
 from ..models.control_oriented import (ControlOrientedModel, control_oriented_current,
                                        relative_velocity_k)
@@ -50,9 +50,11 @@ def joint_pd_new_input(kp, kd, x, n, kind, phi_ref, dphi_ref, ddphi_ref, ubar): 
 def feedback_linearizing_outputs(t, x, z, u, p, y):  # pragma: no cover - compiled
     """Joint torques/forces ``u`` of (2.46) (complex) or (2.45) (control-oriented) with ū of (2.47).
 
-    Inputs ``[plant_state (2N+4), φ_ref, φ̇_ref, φ̈_ref (N−1 each)]``; ``p = [k_p, k_d, model
-    parameters]`` (the model's own parameter vector, so the controller acts on the model it was
-    built for).
+    Inputs ``[plant_state (2N+4), φ_ref, φ̇_ref, φ̈_ref (N−1 each)]``, for the complex model followed
+    by the shared term :func:`~uwsnake.models.complex.complex_terms` (M, F, ... of (2.18)) of the
+    model the controller believes in, at ``plant_state``; ``p = [k_p, k_d, model parameters]`` (the
+    model's own parameter vector, so the controller acts on the model it was built for). When that
+    model is the plant's, a fused loop computes the term once for both (docs/kernels.md, "Shared terms").
 
     Complex model: (2.46) is ``u = (D M⁻¹ Dᵀ)⁻¹ (D M⁻¹ F + ū)`` with ``M θ̈ = F − Dᵀu`` (2.18a). It
     makes ``D θ̈ = −ū`` (φ̈ = ū, φ = −Dθ) while ``eᵀ M θ̈ = eᵀ F`` (``D e = 0``), which fixes
@@ -69,15 +71,13 @@ def feedback_linearizing_outputs(t, x, z, u, p, y):  # pragma: no cover - compil
     xp = u[:2 * n + 4]
     r = 2 * n + 4
     if kind == KIND_COMPLEX:
-        buf = np.empty(n * n + 8 * n)                   # one allocation for M, F, f_x, f_y, G, w, res, Me, ū
-        M = buf[:n * n]                                 # flat row-major (no reshaped views)
-        F = buf[n * n:n * n + n]
-        fx = buf[n * n + n:n * n + 2 * n]
-        fy = buf[n * n + 2 * n:n * n + 3 * n]
-        G = buf[n * n + 3 * n:n * n + 5 * n]
-        w = buf[n * n + 5 * n:n * n + 6 * n]
-        res = buf[n * n + 6 * n:n * n + 7 * n]
-        me = buf[n * n + 7 * n:n * n + 8 * n]
+        T = u[r + 3 * k:]                               # the shared term: M (flat row-major), F, ...
+        M = T[:n * n]                                   # with added mass: the reduced M, F (p̈ eliminated)
+        F = T[n * n:n * n + n]
+        buf = np.empty(3 * n)                           # one allocation for w, res, Me, ū
+        w = buf[:n]
+        res = buf[n:2 * n]
+        me = buf[2 * n:]
         ubar = me[:k]                                   # ū, read before Me is formed
         joint_pd_new_input(kp, kd, xp, n, kind, u[r:r + k], u[r + k:r + 2 * k], u[r + 2 * k:r + 3 * k], ubar)
         a = COMPLEX_PARAM_HEAD + 2 * n * n         # D̄ = Dᵀ(DDᵀ)⁻¹ (N×(N−1)), then (DDᵀ)⁻¹ in the model vector
@@ -87,7 +87,6 @@ def feedback_linearizing_outputs(t, x, z, u, p, y):  # pragma: no cover - compil
             for j in range(k):
                 acc -= mp[a + i * k + j] * ubar[j]
             w[i] = acc                               # −D̄ū
-        complex_dynamics_terms(t, xp, mp, M, F, fx, fy, G)  # with added mass: the reduced M, F (p̈ eliminated)
         # M e and F − M(w + α e) column by column: each row's sum over j in order (the same bits
         # as the row-wise sums, without their chains of dependent additions)
         for i in range(n):
@@ -164,9 +163,12 @@ class FeedbackLinearizingJointController(KernelBlock):
 
     def kernel(self) -> Kernel:
         mp = self.model.kernel().params
+        terms = ()
         if isinstance(self.model, ComplexModel):      # append D̄ and (D Dᵀ)⁻¹ for (2.46)
+            terms = (complex_terms_term(mp, "plant_state"),)      # M, F of the believed model at plant_state
             mp = np.concatenate([mp, self.model.mats.D_bar.ravel(), self.model.mats.DDT_inv.ravel()])
-        return Kernel(np.concatenate([[self.gains.kp, self.gains.kd], mp]), feedback_linearizing_outputs)
+        return Kernel(np.concatenate([[self.gains.kp, self.gains.kd], mp]), feedback_linearizing_outputs,
+                      terms=terms)
 
 
 def joint_controller_for(model, gains: JointGains = JointGains()) -> FeedbackLinearizingJointController:

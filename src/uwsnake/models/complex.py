@@ -18,7 +18,8 @@ from .base import PLANT_HEADER, AbstractRobotModel, plant_header
 from ..currents import CURRENT_SIZE, AbstractCurrent, current_at
 from .hydrodynamics import FluidModel, link_drag, link_fluid_torque
 
-__all__ = ["ComplexModel", "complex_dynamics_terms", "complex_derivatives", "cholesky_solve", "COMPLEX_PARAM_HEAD"]
+__all__ = ["ComplexModel", "complex_dynamics_terms", "complex_derivatives", "cholesky_solve", "COMPLEX_PARAM_HEAD",
+           "complex_terms", "complex_terms_size", "complex_terms_term"]
 
 # Parameter vector of the complex model (after the plant header [kind, N, V_x, V_y]):
 #   4 m l², 5 J, 6 c_t, 7 c_n, 8 c_θ1, 9 c_θ2, 10 linear, 11 quadratic, 12 torque (flags 1/0),
@@ -244,17 +245,55 @@ def complex_outputs(t, x, z, u, p, y):  # pragma: no cover - compiled
 
 
 @njit
+def complex_terms_size(n):  # pragma: no cover - compiled (callable from Python too)
+    """Length of the shared term of :func:`complex_terms` for N links: ``N² + 5 N + 2``."""
+    return n * n + 5 * n + 2
+
+
+@njit
+def complex_terms(t, a, p, out):  # pragma: no cover - compiled
+    """The torque-free terms of (2.18) at time ``t`` and plant state ``a`` (a shared term,
+    :class:`uwsnake.sim.kernel.Term`; ``p`` the complex model's parameter vector):
+    ``out = [M (N², flat row-major), F (N), f_x (N), f_y (N), G (2N), r_x, r_y]`` as
+    :func:`complex_dynamics_terms` defines them (``M θ̈ = F − Dᵀu``, ``p̈ = r − G θ̈``)."""
+    n = int(p[1])
+    nn = n * n
+    rx, ry = complex_dynamics_terms(t, a, p, out[:nn], out[nn:nn + n], out[nn + n:nn + 2 * n],
+                                    out[nn + 2 * n:nn + 3 * n], out[nn + 3 * n:nn + 5 * n])
+    out[nn + 5 * n] = rx
+    out[nn + 5 * n + 1] = ry
+
+
+def complex_terms_term(params: np.ndarray, at: str = "plant_state"):
+    """The shared term of the torque-free terms of (2.18) for the complex model whose parameter
+    vector is ``params``, evaluated at the block port ``at`` (a plant state). The plant's
+    derivative and the joint law (2.46) both declare it; in a fused loop where the controller
+    believes the plant's own parameters it is evaluated once per right-hand side."""
+    from ..sim.kernel import Term
+    return Term(complex_terms, params, at, int(complex_terms_size(int(params[1]))))
+
+
+@njit
 def complex_derivatives(t, x, z, u, p, dx):  # pragma: no cover - compiled
     """(2.18): ``M θ̈ = F − Dᵀu`` (solved by Cholesky, M is positive definite) and ``p̈ = r − G θ̈``
-    (``N m p̈ = Σ f_D`` without added mass); see :func:`complex_dynamics_terms`."""
+    (``N m p̈ = Σ f_D`` without added mass); see :func:`complex_dynamics_terms`.
+
+    ``u = [u (N−1 torques), the shared term of :func:`complex_terms` at this state]``: the terms
+    are computed once per evaluation of the loop (docs/kernels.md, "Shared terms"); M and F are
+    copied, since the Cholesky factorisation works in place and a kernel never writes its inputs."""
     n = int(p[1])
-    buf = np.empty(n * n + 5 * n)                      # one allocation for M, F, f_x, f_y, G (flat)
-    M = buf[:n * n]
-    F = buf[n * n:n * n + n]
-    fx = buf[n * n + n:n * n + 2 * n]
-    fy = buf[n * n + 2 * n:n * n + 3 * n]
-    G = buf[n * n + 3 * n:]
-    rx, ry = complex_dynamics_terms(t, x, p, M, F, fx, fy, G)
+    nn = n * n
+    T = u[n - 1:]                                      # [M, F, f_x, f_y, G, r_x, r_y]
+    buf = np.empty(nn + n)                             # one allocation for M and F (overwritten below)
+    M = buf[:nn]
+    F = buf[nn:]
+    for i in range(nn):
+        M[i] = T[i]
+    for i in range(n):
+        F[i] = T[nn + i]
+    G = T[nn + 3 * n:nn + 5 * n]
+    rx = T[nn + 5 * n]
+    ry = T[nn + 5 * n + 1]
     for i in range(n):                                 # F − Dᵀu, (Dᵀu)_i = u_i − u_{i−1}
         if i < n - 1:
             F[i] -= u[i]
@@ -317,7 +356,7 @@ class ComplexModel(KernelBlock, AbstractRobotModel):
                                float(am), p.mu_n if am else 0.0, p.mu_theta if am else 0.0, p.link_mass],
                               self.current_field.packed(),
                               self.mats.V.ravel(), (p.l * self.mats.K).ravel()])
-        return Kernel(par, complex_outputs, complex_derivatives)
+        return Kernel(par, complex_outputs, complex_derivatives, terms=(complex_terms_term(par),))
 
     def outputs(self, t: float, x: np.ndarray, u: Mapping[str, Any]) -> dict[str, Any]:
         return {"plant_state": x}

@@ -108,6 +108,10 @@ class Layout:
     n_gather: int
     params: dict[str, tuple[int, int]]         # block -> (offset, size) in p
     n_ext: int
+    #: the shared terms (sim.kernel.Term), one per distinct (function, parameters, signal):
+    #: (offset, size) of its values in s (after the signals), (offset, size) of its parameters in p
+    #: (after the blocks'), and the signal it is evaluated at
+    terms: tuple[tuple[int, int, int, int, str], ...] = ()
 
 
 def _ref(fn, alias: str, imports: list[str]) -> str:
@@ -138,31 +142,56 @@ def diagram_source(loop: ClosedLoop, prefix: str = "", *, imports: list[str] | N
             n = shape_size(shapes[s])
             sig[s] = (off, n)
             off += n
+    kernels = {b.name: b.compiled() for b in loop.blocks}
+    # Shared terms (docs/kernels.md, "Shared terms"): every use of a Term by a block, resolved to the
+    # loop signal it is evaluated at; uses with the same function, parameter values and signal are one
+    # term, evaluated once in `signals` (right after the signal is produced), its values kept in s
+    # after the signals and appended to each user's u after its inputs.
+    term_index: dict[tuple, int] = {}
+    terms: list[tuple[Any, str]] = []
+    uses: dict[str, list[int]] = {}
+    for b in loop.blocks:
+        uses[b.name] = []
+        for term in kernels[b.name].terms:
+            at = (ins(b.name)[b.input_names.index(term.at)] if term.at in b.input_names
+                  else outs(b.name)[b.output_names.index(term.at)])
+            key = term.key(at)
+            if key not in term_index:
+                term_index[key] = len(terms)
+                terms.append((term, at))
+            uses[b.name].append(term_index[key])
+    tsig: list[tuple[int, int]] = []
+    for term, _ in terms:
+        tsig.append((off, term.size))
+        off += term.size
     n_sig = off
     gath: dict[str, tuple[int, int]] = {}
     goff = 0
     for b in loop.blocks:
-        n = sum(sig[s][1] for s in ins(b.name))
+        n = sum(sig[s][1] for s in ins(b.name)) + sum(tsig[i][1] for i in uses[b.name])
         gath[b.name] = (goff, n)
         goff += n
-    kernels = {b.name: b.compiled() for b in loop.blocks}
     params: dict[str, tuple[int, int]] = {}
     poff = 0
     for b in loop.blocks:
         n = kernels[b.name].params.size
         params[b.name] = (poff, n)
         poff += n
-    p = np.concatenate([kernels[b.name].params for b in loop.blocks]) if loop.blocks else np.zeros(0)
+    tpar: list[tuple[int, int]] = []
+    for term, _ in terms:
+        tpar.append((poff, term.params.size))
+        poff += term.params.size
+    parts = [kernels[b.name].params for b in loop.blocks] + [term.params for term, _ in terms]
+    p = np.concatenate(parts) if parts else np.zeros(0)
     P = prefix
     idx = {b.name: i for i, b in enumerate(loop.blocks)}
     # A block whose inputs lie side by side in s reads them there (s[a:b] as its u): no gather
     # copy, same values (a kernel never writes its inputs, and its inputs are other blocks' outputs).
     direct: dict[str, tuple[int, int]] = {}
     for b in loop.blocks:
-        names = ins(b.name)
-        if names and all(sig[names[i]][0] + sig[names[i]][1] == sig[names[i + 1]][0]
-                          for i in range(len(names) - 1)):
-            direct[b.name] = (sig[names[0]][0], gath[b.name][1])
+        spans = [sig[s] for s in ins(b.name)] + [tsig[i] for i in uses[b.name]]
+        if spans and all(spans[i][0] + spans[i][1] == spans[i + 1][0] for i in range(len(spans) - 1)):
+            direct[b.name] = (spans[0][0], gath[b.name][1])
 
     def args(b, out: str) -> str:
         xs, zs = loop.state_slice(b.name), loop.discrete_slice(b.name)
@@ -188,6 +217,23 @@ def diagram_source(loop: ClosedLoop, prefix: str = "", *, imports: list[str] | N
             if available is None or s in available:
                 lines += copy("g", ga, "s", so, sn)
             ga += sn
+        for i in uses[b.name]:
+            so, sn = tsig[i]
+            if available is None or f"@term {i}" in available:
+                lines += copy("g", ga, "s", so, sn)
+            ga += sn
+        return lines
+
+    def term_calls(available: set[str]) -> list[str]:
+        lines = []
+        for i, (term, at) in enumerate(terms):
+            if f"@term {i}" in available or at not in available:
+                continue
+            f = _ref(term.function, f"{P}t{i}", imports)
+            (ao, an), (to, tn), (pa, pn) = sig[at], tsig[i], tpar[i]
+            lines += [f"    # shared term {i}: {function_reference(term.function)[1]} at {at}",
+                      f"    {f}(t, s[{ao}:{ao + an}], p[{pa}:{pa + pn}], s[{to}:{to + tn}])"]
+            available.add(f"@term {i}")
         return lines
 
     src: list[str] = []
@@ -195,6 +241,7 @@ def diagram_source(loop: ClosedLoop, prefix: str = "", *, imports: list[str] | N
     if n_ext:
         src += copy("s", 0, "ext", 0, n_ext)
     available = set(loop.input_names)
+    src += term_calls(available)
     for b in loop.order:
         k = kernels[b.name]
         f = _ref(k.outputs, f"{P}b{idx[b.name]}_out", imports)
@@ -204,6 +251,7 @@ def diagram_source(loop: ClosedLoop, prefix: str = "", *, imports: list[str] | N
         sn = sum(sig[s][1] for s in outs(b.name))
         src.append(f"    {f}({args(b, f's[{so}:{so + sn}]')})")
         available.update(outs(b.name))
+        src += term_calls(available)
     src.append("    return")
     src += ["", "", "@njit", f"def {P}rhs(t, x, z, p, ext, s, g, dx):", f"    {P}signals(t, x, z, p, ext, s, g)"]
     for b in loop.blocks:
@@ -239,7 +287,9 @@ def diagram_source(loop: ClosedLoop, prefix: str = "", *, imports: list[str] | N
             "        for c in range(idx.shape[0]):",
             "            S[r, c] = s[idx[c]]",
             "    return"]
-    return src, Layout(sig, n_sig, goff, params, n_ext), p
+    layout = Layout(sig, n_sig, goff, params, n_ext,
+                    tuple((*tsig[i], *tpar[i], at) for i, (_, at) in enumerate(terms)))
+    return src, layout, p
 
 
 _HEADER = '''"""Generated by uwsnake.sim.fuse (do not edit; regenerated when the code changes). The loop's name
@@ -819,8 +869,9 @@ class FusedLoop:
         each robot on its own compiled run time, as :meth:`simulate` does for one.
         """
         import os
+        import threading
         import time
-        from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
+        from concurrent.futures import ThreadPoolExecutor
         from .simulate import Result, SolverOptions, _bad, output_grid
         from .guards import STOP_WALL_TIME
         P = np.ascontiguousarray(params, dtype=np.float64)
@@ -853,6 +904,9 @@ class FusedLoop:
         settings = solver_settings(solver)
         ctl = np.zeros((B, 2))                 # per robot: [stop request, run began]
         done = np.zeros(B, dtype=bool)
+        n_done = [0]
+        lock = threading.Lock()
+        all_done = threading.Event()
 
         def one(r: int):
             x = X0[r].copy()
@@ -879,15 +933,21 @@ class FusedLoop:
                                     guards=guards, max_rhs=max_rhs, params=P[r])
             finally:
                 done[r] = True
+                with lock:
+                    n_done[0] += 1
+                    if n_done[0] == B:
+                        all_done.set()
 
         max_wall = float(solver.max_wall_time)
         began = np.full(B, np.nan)
         with ThreadPoolExecutor(n) as pool:
             futs = [pool.submit(one, r) for r in range(B)]
-            pending = set(futs)
-            while pending:
+            # The watcher waits on one event, not on the futures: concurrent.futures.wait installs a
+            # waiter on every pending future per call, O(B) under the GIL per finished robot, which
+            # made B = 1000 robots ~15 % slower per robot than B = 100 (docs/kernels.md, "Batches").
+            while not all_done.is_set():
                 try:
-                    _, pending = wait(pending, timeout=0.05, return_when=FIRST_COMPLETED)
+                    all_done.wait(0.05)
                 except KeyboardInterrupt:      # Ctrl-C: every robot returns what it computed
                     ctl[:, 0] = STOP_INTERRUPT
                     continue

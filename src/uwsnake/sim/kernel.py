@@ -38,7 +38,7 @@ import numpy as np
 
 from .blocks import AbstractBlock
 
-__all__ = ["Kernel", "KernelBlock", "cache_dir", "compile_source", "cached_module", "njit", "NUMBA_AVAILABLE",
+__all__ = ["Kernel", "KernelBlock", "Term", "cache_dir", "compile_source", "cached_module", "njit", "NUMBA_AVAILABLE",
            "shape_size", "function_reference", "package_fingerprint"]
 
 try:
@@ -112,6 +112,45 @@ def function_reference(fn) -> tuple[str, str]:
 
 
 @dataclass(frozen=True, eq=False)
+class Term:
+    """A shared term: an intermediate quantity a block's kernels read, computed from one signal.
+
+    ``function(t, a, p, out)`` is a module-level ``njit`` function that fills ``out`` (``size``
+    floats) from the time ``t``, the values ``a`` of one signal and the parameter vector ``p``
+    (``params``); ``at`` names the block port it is evaluated at: one of the block's inputs, or,
+    for a block without feedthrough, one of its own outputs (which depend on t, x and z only).
+
+    A block's kernels receive the values of its terms after its inputs, in ``Kernel.terms``
+    order: ``u = [inputs..., term 0, term 1, ...]`` in ``derivatives`` and ``update`` always, and
+    in ``outputs`` when the block has feedthrough. The block's Python methods evaluate the terms
+    themselves; a fused loop evaluates each distinct term (the same function, the same parameter
+    values, at the same signal) once per evaluation of the diagram, so two blocks that need the
+    same quantity -- the torque-free terms of (2.18) in the plant and in the joint law (2.46)
+    -- share it (docs/kernels.md, "Shared terms").
+    """
+
+    function: Any
+    params: np.ndarray
+    at: str
+    size: int
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "params", np.ascontiguousarray(np.asarray(self.params, dtype=np.float64).ravel()))
+        object.__setattr__(self, "size", int(self.size))
+
+    def evaluate(self, t: float, a) -> np.ndarray:
+        """The term's values at time ``t`` and signal values ``a``."""
+        out = np.empty(self.size)
+        self.function(float(t), np.ascontiguousarray(np.asarray(a, dtype=np.float64).ravel()), self.params, out)
+        return out
+
+    def key(self, signal: str) -> tuple:
+        """What makes two uses of a term the same quantity in a diagram: the function, the
+        parameter values and the loop signal ``signal`` it is evaluated at."""
+        return (function_reference(self.function), self.params.tobytes(), signal, self.size)
+
+
+@dataclass(frozen=True, eq=False)
 class Kernel:
     """The compiled equations of one block.
 
@@ -125,6 +164,8 @@ class Kernel:
         when it has discrete states.
     source : str
         Generated Python source defining the functions named by strings ("" for none).
+    terms : tuple of Term
+        Shared terms the functions read after the inputs in ``u`` (see :class:`Term`).
     """
 
     params: np.ndarray
@@ -132,9 +173,14 @@ class Kernel:
     derivatives: Any = None
     update: Any = None
     source: str = ""
+    terms: tuple = ()
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "params", np.ascontiguousarray(np.asarray(self.params, dtype=np.float64).ravel()))
+        object.__setattr__(self, "terms", tuple(self.terms))
+        for term in self.terms:
+            if not isinstance(term, Term):
+                raise TypeError(f"Kernel.terms: {term!r} is not a Term")
 
     def resolved(self) -> "Kernel":
         """The same kernel with the functions named in ``source`` replaced by the compiled functions."""
@@ -142,7 +188,8 @@ class Kernel:
             return self
         mod = compile_source(self.source, prefix="kernel")
         get = (lambda f: getattr(mod, f) if isinstance(f, str) else f)
-        return Kernel(self.params, get(self.outputs), get(self.derivatives), get(self.update), self.source)
+        return Kernel(self.params, get(self.outputs), get(self.derivatives), get(self.update), self.source,
+                      self.terms)
 
 
 _EMPTY = np.zeros(0)
@@ -167,6 +214,12 @@ class KernelBlock(AbstractBlock):
         k = self.__dict__.get("_compiled_kernel")
         if k is None:
             k = self.kernel().resolved()
+            for term in k.terms:
+                own = term.at in self.output_names and not self.feedthrough
+                if term.at not in self.input_names and not own:
+                    raise ValueError(f"block {self.name!r}: term {function_reference(term.function)[1]} at "
+                                     f"{term.at!r} must name an input ({', '.join(self.input_names) or 'none'})"
+                                     + ("" if self.feedthrough else " or an output"))
             self.__dict__["_compiled_kernel"] = k
         return k
 
@@ -177,6 +230,25 @@ class KernelBlock(AbstractBlock):
             return _EMPTY
         parts = [np.asarray(u[s], dtype=np.float64).ravel() for s in self.input_names]
         return np.ascontiguousarray(np.concatenate(parts)) if len(parts) > 1 else np.ascontiguousarray(parts[0])
+
+    def kernel_inputs(self, t: float, x, u: Mapping[str, Any], z=None) -> np.ndarray:
+        """The ``u`` the kernels read: the packed inputs, then the values of the kernel's shared
+        terms (:class:`Term`), each evaluated at the input it names or, for a term at one of the
+        block's own outputs, at those outputs (computed from t, x, z)."""
+        k = self.compiled()
+        if not k.terms:
+            return self.pack_inputs(u)
+        own = None
+        parts = [self.pack_inputs(u)]
+        for term in k.terms:
+            if term.at in self.input_names:
+                a = u[term.at]
+            else:
+                if own is None:                 # a Moore output: from t, x, z (as ClosedLoop evaluates it)
+                    own = self.outputs(t, x, u, z) if self.discrete_state_names else self.outputs(t, x, u)
+                a = own[term.at]
+            parts.append(term.evaluate(t, a))
+        return np.ascontiguousarray(np.concatenate(parts))
 
     def output_size(self) -> int:
         return sum(shape_size(self.output_shapes[s]) for s in self.output_names)
@@ -221,7 +293,7 @@ class KernelBlock(AbstractBlock):
         y = np.empty(self.output_size())
         # a block without feedthrough does not read its inputs in its outputs (they may not exist yet)
         k.outputs(float(t), self._arr(x, len(self.state_names)), self._zarr(z),
-                  self.pack_inputs(u) if self.feedthrough else _EMPTY, k.params, y)
+                  self.kernel_inputs(t, x, u, z) if self.feedthrough else _EMPTY, k.params, y)
         return self.unpack_outputs(y)
 
     def derivatives(self, t: float, x: np.ndarray, u: Mapping[str, Any], z: np.ndarray | None = None) -> np.ndarray:
@@ -230,7 +302,7 @@ class KernelBlock(AbstractBlock):
         k = self.compiled()
         xa = self._arr(x, len(self.state_names))
         dx = np.empty(xa.size)
-        k.derivatives(float(t), xa, self._zarr(z), self.pack_inputs(u), k.params, dx)
+        k.derivatives(float(t), xa, self._zarr(z), self.kernel_inputs(t, xa, u, z), k.params, dx)
         return dx
 
     def update(self, t: float, x: np.ndarray, u: Mapping[str, Any], z: np.ndarray | None = None) -> np.ndarray:
@@ -239,7 +311,7 @@ class KernelBlock(AbstractBlock):
         k = self.compiled()
         za = self._zarr(z)
         z_new = za.copy()
-        k.update(float(t), self._arr(x, len(self.state_names)), za, self.pack_inputs(u), k.params, z_new)
+        k.update(float(t), self._arr(x, len(self.state_names)), za, self.kernel_inputs(t, x, u, za), k.params, z_new)
         return z_new
 
 

@@ -27,6 +27,12 @@ from uwsnake.scenarios import RunScenario, build_loop, load_scenario_data
 from uwsnake.sim import simulate
 from uwsnake.sim.fuse import fuse
 
+try:
+    from uwsnake.sim.fuse import parameter_vector          # each robot's p without generating its source
+except ImportError:                                        # an older checkout (bench_shared_terms.py --base)
+    def parameter_vector(loop):
+        return fuse(loop).params
+
 DURATION = {"case2-complex-lateral-undulation": 20.0, "case2-control-oriented-lateral-undulation": 20.0,
             "ilos-straight-line": 20.0, "vhc-straight-line": 20.0}
 #: the Chapter 2 loops, measured up to B = 1,000 and against the process pool
@@ -46,7 +52,7 @@ def loops(name: str, n: int):
 def batch_run(cells):
     sc0, l0 = cells[0]
     f = fuse(l0)
-    P = np.stack([fuse(l).params for _, l in cells])
+    P = np.stack([parameter_vector(l) for _, l in cells])
     X0 = np.stack([l.initial_state() for _, l in cells])
     Z0 = np.stack([l.initial_discrete_state() for _, l in cells]).reshape(len(cells), -1)
     return f.simulate_batch(P, X0, Z0, sc0.duration, output_step=sc0.output_step, solver=sc0.solver)

@@ -48,7 +48,7 @@ from .guards import (STOP_INTERRUPT, STOP_PACE, evaluation_budget, guard_array, 
 from .kernel import (KernelBlock, NUMBA_AVAILABLE, compile_source, function_reference, package_fingerprint,
                      shape_size)
 
-__all__ = ["fuse", "unfusable_reason", "FusedLoop", "Layout", "diagram_source", "INTEGRATOR_ARGS",
+__all__ = ["fuse", "unfusable_reason", "FusedLoop", "Layout", "diagram_source", "parameter_vector", "INTEGRATOR_ARGS",
            "integrator_args", "integrator_call_source", "solver_settings"]
 
 #: The positional arguments of a fused module's compiled integrators (``integrate``,
@@ -123,6 +123,45 @@ def _ref(fn, alias: str, imports: list[str]) -> str:
     return alias
 
 
+def _plan(loop: ClosedLoop):
+    """The blocks' resolved kernels, the loop's shared terms ``[(Term, signal)]`` and each block's
+    uses of them (indices into the terms, in its ``Kernel.terms`` order)."""
+    ins, outs = loop.input_signals, loop.output_signals
+    kernels = {b.name: b.compiled() for b in loop.blocks}
+    # Shared terms (docs/kernels.md, "Shared terms"): every use of a Term by a block, resolved to the
+    # loop signal it is evaluated at; uses with the same function, parameter values and signal are one
+    # term, evaluated once in `signals` (right after the signal is produced), its values kept in s
+    # after the signals and appended to each user's u after its inputs.
+    term_index: dict[tuple, int] = {}
+    terms: list[tuple[Any, str]] = []
+    uses: dict[str, list[int]] = {}
+    for b in loop.blocks:
+        uses[b.name] = []
+        for term in kernels[b.name].terms:
+            at = (ins(b.name)[b.input_names.index(term.at)] if term.at in b.input_names
+                  else outs(b.name)[b.output_names.index(term.at)])
+            key = term.key(at)
+            if key not in term_index:
+                term_index[key] = len(terms)
+                terms.append((term, at))
+            uses[b.name].append(term_index[key])
+    return kernels, terms, uses
+
+
+def _parameters(loop: ClosedLoop, kernels, terms) -> np.ndarray:
+    """The fused parameter vector: the blocks' in ``loop.blocks`` order, then the shared terms'."""
+    parts = [kernels[b.name].params for b in loop.blocks] + [term.params for term, _ in terms]
+    return np.concatenate(parts) if parts else np.zeros(0)
+
+
+def parameter_vector(loop: ClosedLoop) -> np.ndarray:
+    """The parameter vector of ``loop``'s fused form -- equal to ``fuse(loop).params`` -- without
+    generating its source: what :meth:`FusedLoop.simulate_batch` needs per robot when the loops of
+    a batch share one structure (generating the source costs ~0.5 ms a loop)."""
+    kernels, terms, _ = _plan(loop)
+    return _parameters(loop, kernels, terms)
+
+
 def diagram_source(loop: ClosedLoop, prefix: str = "", *, imports: list[str] | None = None
                    ) -> tuple[list[str], Layout, np.ndarray]:
     """Source lines of the fused functions of ``loop`` (names start with ``prefix``), their layout,
@@ -142,24 +181,7 @@ def diagram_source(loop: ClosedLoop, prefix: str = "", *, imports: list[str] | N
             n = shape_size(shapes[s])
             sig[s] = (off, n)
             off += n
-    kernels = {b.name: b.compiled() for b in loop.blocks}
-    # Shared terms (docs/kernels.md, "Shared terms"): every use of a Term by a block, resolved to the
-    # loop signal it is evaluated at; uses with the same function, parameter values and signal are one
-    # term, evaluated once in `signals` (right after the signal is produced), its values kept in s
-    # after the signals and appended to each user's u after its inputs.
-    term_index: dict[tuple, int] = {}
-    terms: list[tuple[Any, str]] = []
-    uses: dict[str, list[int]] = {}
-    for b in loop.blocks:
-        uses[b.name] = []
-        for term in kernels[b.name].terms:
-            at = (ins(b.name)[b.input_names.index(term.at)] if term.at in b.input_names
-                  else outs(b.name)[b.output_names.index(term.at)])
-            key = term.key(at)
-            if key not in term_index:
-                term_index[key] = len(terms)
-                terms.append((term, at))
-            uses[b.name].append(term_index[key])
+    kernels, terms, uses = _plan(loop)
     tsig: list[tuple[int, int]] = []
     for term, _ in terms:
         tsig.append((off, term.size))
@@ -181,8 +203,7 @@ def diagram_source(loop: ClosedLoop, prefix: str = "", *, imports: list[str] | N
     for term, _ in terms:
         tpar.append((poff, term.params.size))
         poff += term.params.size
-    parts = [kernels[b.name].params for b in loop.blocks] + [term.params for term, _ in terms]
-    p = np.concatenate(parts) if parts else np.zeros(0)
+    p = _parameters(loop, kernels, terms)
     P = prefix
     idx = {b.name: i for i, b in enumerate(loop.blocks)}
     # A block whose inputs lie side by side in s reads them there (s[a:b] as its u): no gather

@@ -1,4 +1,4 @@
-"""The compiled integrators side by side on built-in scenarios: RK45, BDF and ROS34PW2 (docs/stiff.md).
+"""The compiled integrators side by side on built-in scenarios: RK45, BDF, ROS34PW2 and RADAU5 (docs/stiff.md).
 
 For each scenario, the loop is built once and every method is timed interleaved, round after round
 (``--rounds``), in this one process, after a warm-up run of each (compilation or cache load); the
@@ -8,7 +8,7 @@ own method (> 1 is faster) and the largest state difference on the output grid a
 reference run (RK45 at rtol = atol = 1e-9), in units of the scenario's tolerance
 ``atol + rtol |x|``. On a loaded machine only the ratios mean something.
 
-Run:  python benchmarks/bench_methods.py [--duration 40] [--rounds 2] [NAME ...]
+Run:  python benchmarks/bench_methods.py [--duration 40] [--rounds 2] [--methods RK45,BDF,...] [NAME ...]
 """
 
 from __future__ import annotations
@@ -23,7 +23,7 @@ from uwsnake.scenarios import RunScenario, build_loop, load_scenario_data
 from uwsnake.sim import simulate
 
 DEFAULT = ["obstacle-experiment-left", "ilos-vhc-complex", "setbased-vhc", "vhc-straight-line"]
-METHODS = ("RK45", "BDF", "ROS34PW2")
+METHODS = ("RK45", "BDF", "ROS34PW2", "RADAU5")
 
 
 def main(argv=None) -> int:
@@ -31,7 +31,9 @@ def main(argv=None) -> int:
     ap.add_argument("names", nargs="*")
     ap.add_argument("--duration", type=float, default=None, help="override the scenario's duration (s)")
     ap.add_argument("--rounds", type=int, default=2)
+    ap.add_argument("--methods", default=",".join(METHODS), help="comma-separated (the scenario's own is always run)")
     args = ap.parse_args(argv)
+    chosen = tuple(m for m in METHODS if m in args.methods.split(","))
     print(f"{'scenario':26s} {'T':>5s} {'method':>9s} {'n_rhs':>9s} {'RTF':>7s} {'vs own':>7s} {'err/tol':>8s}")
     for name in args.names or DEFAULT:
         over = [] if args.duration is None else [f"duration={args.duration}"]
@@ -40,10 +42,11 @@ def main(argv=None) -> int:
         loop = build_loop(sc)
         T, dt, own = sc.duration, sc.output_step, sc.solver
         ref = simulate(loop, T, output_step=dt, solver=dataclasses.replace(own, method="RK45", rtol=1e-9, atol=1e-9))
-        solvers = {m: dataclasses.replace(own, method=m) for m in METHODS}
+        methods = tuple(m for m in METHODS if m in chosen or m == own.method)
+        solvers = {m: dataclasses.replace(own, method=m) for m in methods}
         for s in solvers.values():
             simulate(loop, min(T, 1.0), output_step=min(dt, 0.5), solver=s)          # warm-up
-        best = {m: (float("inf"), None) for m in METHODS}
+        best = {m: (float("inf"), None) for m in methods}
         for _ in range(args.rounds):
             for m, s in solvers.items():
                 t0 = time.perf_counter()
@@ -51,7 +54,7 @@ def main(argv=None) -> int:
                 wall = time.perf_counter() - t0
                 if wall < best[m][0]:
                     best[m] = (wall, res)
-        for m in METHODS:
+        for m in methods:
             wall, res = best[m]
             if res.ok and ref.ok and len(res.t) == len(ref.t):
                 err = float(np.max(np.abs(res.states - ref.states) / (own.atol + own.rtol * np.abs(ref.states))))

@@ -22,7 +22,7 @@ import numpy as np
 
 from ..scenarios.reader import ScenarioError
 from ..sim.blocks import ClosedLoop
-from ..sim.fuse import FusedLoop, fuse, integrator_args, integrator_call_source, solver_settings, unfusable_reason
+from ..sim.fuse import INTEGRATOR_FUNCTIONS, FusedLoop, fuse, integrator_args, integrator_call_source, solver_settings, unfusable_reason
 from ..sim.kernel import compile_source
 from ..sim.simulate import SolverOptions
 
@@ -56,7 +56,7 @@ class LoopStepper:
         self.loop = loop
         self.fused: FusedLoop = fuse(loop)
         self.module = self.fused.module
-        self.integrate = self.module.integrate if solver.method == "RK45" else self.module.integrate_bdf
+        self.integrate = getattr(self.module, INTEGRATOR_FUNCTIONS.get(solver.method, "integrate_bdf"))
         self.solver = solver
         self.dt = float(dt)
         self.params = self.fused.params.copy()
@@ -185,7 +185,7 @@ class BatchStepper:
             if st.fused.source != src or st.dt != first.dt or st.solver != first.solver:
                 raise ValueError("BatchStepper: every environment must have the same loop structure, "
                                  "control period and solver")
-        integrator = "integrate" if first.solver.method == "RK45" else "integrate_bdf"
+        integrator = INTEGRATOR_FUNCTIONS.get(first.solver.method, "integrate_bdf")
         lay = first.fused.layout
         call = integrator_call_source("integrate", x0="X[r]", z="Z[r]", p="P[r]", ext="ext", seg_t="seg",
                                       seg_due="seg_due", due_table="due", t_grid="seg", X="Xo[r]", Z="Zo[r]",

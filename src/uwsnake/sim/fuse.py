@@ -49,7 +49,7 @@ from .kernel import (KernelBlock, NUMBA_AVAILABLE, compile_source, function_refe
                      shape_size)
 
 __all__ = ["fuse", "unfusable_reason", "FusedLoop", "Layout", "diagram_source", "INTEGRATOR_ARGS",
-           "integrator_args", "integrator_call_source", "solver_settings"]
+           "INTEGRATOR_FUNCTIONS", "integrator_args", "integrator_call_source", "solver_settings"]
 
 #: The positional arguments of a fused module's compiled integrators (``integrate``,
 #: ``integrate_bdf``, ...), in order. :func:`integrator_args` and :func:`integrator_call_source`
@@ -64,6 +64,12 @@ def solver_settings(solver) -> dict[str, float]:
     ``solver`` (a :class:`~uwsnake.sim.simulate.SolverOptions`) as the integrators take them."""
     return {"rtol": max(float(solver.rtol), 100 * np.finfo(float).eps), "atol": float(solver.atol),
             "max_step": float(solver.max_step)}
+
+
+#: the compiled integrator of each compiled solver method (sim/fuse.py, sim/stiff.py,
+#: sim/rosenbrock.py, sim/radau.py), all with the arguments :data:`INTEGRATOR_ARGS`
+INTEGRATOR_FUNCTIONS = {"RK45": "integrate", "BDF": "integrate_bdf", "ROS34PW2": "integrate_ros",
+                        "RADAU5": "integrate_radau"}
 
 
 def integrator_args(**kw) -> tuple:
@@ -573,10 +579,11 @@ class FusedLoop:
         head = _HEADER.format(blocks=", ".join(f"{b.name} ({type(b).__name__})" for b in loop.order),
                               fingerprint=package_fingerprint())
         consts = [f"NS = {max(self.layout.n_signals, 1)}", f"NG = {max(self.layout.n_gather, 1)}"]
+        from .radau import radau_source
         from .rosenbrock import ros_source
         from .stiff import bdf_source
         self.source = "\n".join([head, *dict.fromkeys(imports), "", *consts, "", "",
-                                 *body, _INTEGRATOR, bdf_source(), ros_source()])
+                                 *body, _INTEGRATOR, bdf_source(), ros_source(), radau_source()])
         self.module = compile_source(self.source, prefix="loop")
         self._ext = np.zeros(1)
         self._s = np.empty(max(self.layout.n_signals, 1))
@@ -661,7 +668,7 @@ class FusedLoop:
 
     # ------------------------------------------------------------------ simulation
     #: the solver methods with a compiled integrator
-    COMPILED_METHODS = ("RK45", "BDF", "ROS34PW2")
+    COMPILED_METHODS = ("RK45", "BDF", "ROS34PW2", "RADAU5")
 
     def segments(self, t_start: float, t_final: float):
         """``(seg_t, seg_due, due_table)``: the integration segments between breakpoints and sample
@@ -707,8 +714,7 @@ class FusedLoop:
                           discrete=Z[:1].copy(), discrete_names=loop.discrete_state_names)
         seg_t, seg_due, due_table = self.segments(t_start, t_final)
         method = self._method(solver)
-        integrate = {"RK45": self.module.integrate, "BDF": self.module.integrate_bdf,
-                     "ROS34PW2": self.module.integrate_ros}[method]      # sim/stiff.py, sim/rosenbrock.py
+        integrate = getattr(self.module, INTEGRATOR_FUNCTIONS[method])
         info = np.zeros(4)
         y_last = np.zeros(x.size)
         ctl = np.zeros(2)                      # [stop request, run began] (sim/guards.py)
@@ -842,7 +848,7 @@ class FusedLoop:
         loop = self.loop
         names = loop.state_names
         method = self._method(solver)
-        integrate = self.module.integrate if method == "RK45" else self.module.integrate_bdf
+        integrate = getattr(self.module, INTEGRATOR_FUNCTIONS[method])
         t_grid = output_grid(t_start, t_final, output_step)
         n_out = len(t_grid)
         seg_t, seg_due, due_table = self.segments(t_start, t_final)

@@ -18,9 +18,10 @@ __all__ = ["SolverOptions", "Result", "simulate", "runs_compiled", "SOLVERS", "B
 
 BACKENDS = ("auto", "compiled", "python")
 SOLVERS = {"RK45": RK45, "RK23": RK23, "DOP853": DOP853, "LSODA": LSODA, "BDF": BDF, "Radau": Radau}
-#: methods with a compiled integrator (sim/fuse.py, sim/stiff.py, sim/rosenbrock.py); ROS34PW2 has no SciPy twin
-COMPILED_METHODS = ("RK45", "BDF", "ROS34PW2")
-METHODS = (*SOLVERS, "ROS34PW2")
+#: methods with a compiled integrator (sim/fuse.py, sim/stiff.py, sim/rosenbrock.py, sim/radau.py); ROS34PW2
+#: and RADAU5 (compiled Radau IIA; SciPy's "Radau" stays SciPy's) have no SciPy path
+COMPILED_METHODS = ("RK45", "BDF", "ROS34PW2", "RADAU5")
+METHODS = (*SOLVERS, "ROS34PW2", "RADAU5")
 
 
 @dataclass(frozen=True)

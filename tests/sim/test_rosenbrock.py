@@ -95,7 +95,7 @@ def test_sampled_stiff_loop_matches_dormand_prince():
     np.testing.assert_allclose(res.discrete, ref.discrete, atol=1e-5)      # the held samples of the state
     rk = simulate(loop, 2.0, output_step=0.01, solver=SolverOptions(method="RK45"))
     assert res.n_rhs < rk.n_rhs / 5                    # stiff: Dormand-Prince is held at h |lambda| < 3.3
-    assert fl.COMPILED_METHODS == ("RK45", "BDF", "ROS34PW2")
+    assert "ROS34PW2" in fl.COMPILED_METHODS
 
 
 @pytest.mark.parametrize("name", ["heading-experiment", "vhc-straight-line"])

@@ -31,17 +31,20 @@ Sect. IV.8): the collocation method at the Radau points ``c = ((4 − √6)/10, 
 The stage increments ``Z_k = Y_k − y`` solve ``Z = h (A ⊗ I) F(Z)`` (IV.8 (8.2b)); with
 ``T⁻¹ A⁻¹ T = diag(γ, [[α, β], [−β, α]])`` (one real eigenvalue and a complex pair of ``A⁻¹``,
 (8.16)) and ``W = (T⁻¹ ⊗ I) Z`` the simplified Newton iteration (8.17)–(8.18) needs one real
-``n × n`` LU of ``(γ/h) I − J`` and one complex LU of ``((α − iβ)/h) I − J``. It stops at
-Hairer's convergence test (8.10)–(8.11) with the rate ``θ`` of successive corrections
-(tolerance ``max(10 eps / rtol, min(0.03, sqrt(rtol)))``, at most ``RAD_NEWTON_MAXITER``
-iterations, diverging or too slow: a failure). The error estimate is that of (8.19)–(8.20),
-``err = ((γ/h) I − J)⁻¹ (f(t, y) + Σ_k e_k Z_k / h)`` with the embedded order-3 solution; on a
-rejected step (and the first step of a segment) an estimate above 1 is replaced by the filtered
-one ``((γ/h) I − J)⁻¹ (f(t, y + err) + Σ e_k Z_k / h)`` (IV.8, after (8.20)). Error norm: RMS of
+``n × n`` LU of ``(γ/h) I − J`` and one complex LU of ``((α − iβ)/h) I − J``. Its stopping rule
+is that of Hairer's RADAU5 (8.10)–(8.11): converged when ``θ/(1 − θ) ‖ΔW‖ ≤ κ`` with the
+contraction rate ``θ`` of successive corrections (for the first correction the previous step's
+``θ/(1 − θ)``, to the power 0.8: a step can converge after one iteration, three evaluations),
+``κ = max(10 eps / rtol, min(0.03, sqrt(rtol)))``; failed when ``θ ≥ 0.99`` (the step is halved)
+or when the iterations left (at most ``RAD_NEWTON_MAXITER``) cannot reach ``κ`` (the step
+shrinks by ``0.8 q^(−1/(4 + k_left))``, ``q`` the predicted shortfall). The error estimate is that
+of (8.19)–(8.20), ``err = ((γ/h) I − J)⁻¹ (f(t, y) + Σ_k e_k Z_k / h)`` with the embedded order-3
+solution; on a rejected step (and the first step of a segment) an estimate above 1 is replaced by
+the filtered ``((γ/h) I − J)⁻¹ (f(t, y + err) + Σ e_k Z_k / h)`` (IV.8, after (8.20)). Error norm: RMS of
 ``err / (atol + rtol max(|y|, |y_new|))``. Step control: Gustafsson's predictive controller
 (IV.8 (8.25)) with the safety factor ``0.9 (2 k_max + 1) / (2 k_max + k)`` of the Newton
 iteration count ``k``, factors within ``[0.2, 10]``, and the step kept (with its LU) when the
-proposal grows it by less than 1.2. Dense output: the collocation polynomial; it also gives the
+proposal grows it by less than 1.2, no growth after a rejection. Dense output: the collocation polynomial; it also gives the
 starting guess of the next step's Newton iteration (its extrapolation, (8.13)), across sample
 instants too (the continuous state does not jump there). The coefficients are derived below from
 the collocation conditions (nothing tabulated) and checked in ``tests/sim/test_radau.py``.
@@ -50,12 +53,14 @@ Jacobian (forward differences of the fused right-hand side: ``_bdf_jac``, SciPy'
 the adaptive per-column step factor capped at 0.1; every evaluation counted in ``n_rhs``): built at
 the first step and kept, across steps and across segments, as Hairer's code does. It is rebuilt
 
-1. after an accepted step whose Newton iteration needed more than two iterations and converged
-   at a rate ``θ > RAD_JAC_THETA`` (Hairer's ``THET``; SciPy's ``Radau`` uses the same rule); when
-   that step ended a segment, the rebuild waits for the next segment start (after the discrete
-   updates, at the state the next steps start from);
+1. after an accepted step whose Newton iteration converged at a rate ``θ > RAD_JAC_THETA``
+   (Hairer's ``THET``; his default 0.001 assumes a cheap Jacobian, and he advises 0.1 for costly
+   ones; ours costs ``n + 1`` evaluations, the work of about ten steps, and 0.3 measured best on
+   ``setbased-vhc``, docs/stiff.md); when that step ended a segment, the rebuild waits for the next
+   segment start (after the discrete updates, at the state the next steps start from);
 2. when Newton fails with a Jacobian that is not current (then at the current point, before the
-   retry); a failure with a current Jacobian halves the step.
+   retry, with the same step, as SciPy's ``Radau``); a failure with a current Jacobian shrinks
+   the step as above.
 
 A segment starts from the step proposed before its end (the first segment: SciPy's initial step
 for an error estimator of order 3), and the step is shortened so that it divides the rest of the

@@ -157,9 +157,10 @@ def simulate(loop: ClosedLoop, t_final: float, *, t_start: float = 0.0, output_s
     good step with ``status = "failed"`` and a message giving time and cause.
 
     Backends: a loop whose blocks all have compiled kernels is fused into one compiled
-    right-hand side (:mod:`uwsnake.sim.fuse`); with ``method = "RK45"``, ``"BDF"`` or ``"ROS34PW2"`` a
+    right-hand side (:mod:`uwsnake.sim.fuse`); with ``method = "RK45"``, ``"BDF"``, ``"ROS34PW2"`` or ``"RADAU5"`` a
     compiled integrator runs the whole simulation (Dormand–Prince 5(4), the variable-order BDF of
-    :mod:`uwsnake.sim.stiff`, or the Rosenbrock-W method of :mod:`uwsnake.sim.rosenbrock`), with another method SciPy's solver is fed by the
+    :mod:`uwsnake.sim.stiff`, the Rosenbrock-W method of :mod:`uwsnake.sim.rosenbrock`, or the Radau IIA of
+    :mod:`uwsnake.sim.radau`), with another method SciPy's solver is fed by the
     fused right-hand side. ``backend = "python"`` (or a loop with Python-only blocks) evaluates the blocks one by one.
 
     Parameters

@@ -30,7 +30,9 @@ DEFAULT = ["case2-complex-lateral-undulation", "case2-control-oriented-lateral-u
            "env-torque", "env-offsets"]
 
 
-def worker(names) -> None:
+def measure_loops(names, integrate: bool = True) -> dict:
+    """``{name: {"rhs": µs per fused rhs, "integrate": µs per evaluation, "n_rhs": evaluations}}``
+    for the named loops in this process (``integrate=False``: the fused rhs alone)."""
     import numpy as np
     from uwsnake.scenarios import RunScenario, build_loop, load_scenario_data
     from uwsnake.sim.fuse import fuse
@@ -79,12 +81,16 @@ def worker(names) -> None:
                                  sc.solver.rtol, sc.solver.atol, float(sc.solver.max_step), 10 ** 8, info, y_last,
                                  ctl, garr)
         go()
-        t_int = best(go)
+        t_int = best(go) if integrate else float("nan")
         xs, dx, n = X[len(tg) // 2].copy(), np.empty(x0.size), 100_000
         rep_rhs(m.rhs, 10, 1.0, xs, z0, f.params, f._ext, f._s, f._g, dx)
         t_rhs = best(lambda: rep_rhs(m.rhs, n, 1.0, xs, z0, f.params, f._ext, f._s, f._g, dx))
         out[name] = {"rhs": 1e6 * t_rhs / n, "integrate": 1e6 * t_int / info[2], "n_rhs": int(info[2])}
-    print(json.dumps(out))
+    return out
+
+
+def worker(names) -> None:
+    print(json.dumps(measure_loops(names)))
 
 
 def main(argv=None) -> int:

@@ -30,7 +30,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from .control.vhc import wrap_angle_k
-from .models.base import (AbstractRobotModel, PLANT_HEADER, plant_header, plant_heading, plant_joints,
+from .models.base import (AbstractRobotModel, PLANT_HEADER, plant_header, plant_heading, plant_joint,
                           plant_orientation, plant_position)
 from .sim.blocks import AbstractBlock, ClosedLoop
 from .registry import SENSORS, register_component
@@ -204,12 +204,9 @@ def servo_outputs(t, x, z, u, p, y):  # pragma: no cover - compiled
     damping = p[_SV_DAMP]
     lim = p[_SV_LIM]
     nx = 2 * n + 4
-    buf = np.empty(2 * (n - 1))
-    phi = buf[:n - 1]
-    dphi = buf[n - 1:]
-    plant_joints(kind, n, u[:nx], phi, dphi)
-    for i in range(n - 1):
-        raw = gain * (u[nx + i] - phi[i]) - damping * dphi[i]
+    for i in range(n - 1):                             # no scratch array (an allocation costs ~20 ns)
+        phi, dphi = plant_joint(kind, n, u, i)
+        raw = gain * (u[nx + i] - phi) - damping * dphi
         if raw > lim:
             raw = lim
         elif raw < -lim:

@@ -18,21 +18,187 @@ from .base import PLANT_HEADER, AbstractRobotModel, plant_header
 from ..currents import CURRENT_SIZE, AbstractCurrent, current_at
 from .hydrodynamics import FluidModel, link_drag, link_fluid_torque
 
-__all__ = ["ComplexModel", "complex_dynamics_terms", "complex_derivatives", "cholesky_solve", "COMPLEX_PARAM_HEAD"]
+__all__ = ["ComplexModel", "complex_dynamics_terms", "complex_derivatives", "complex_link_forces", "cholesky_solve",
+           "chain_solve2", "chain_inertia_solve", "COMPLEX_PARAM_HEAD", "KAPPA_MIN"]
 
 # Parameter vector of the complex model (after the plant header [kind, N, V_x, V_y]):
 #   4 m l², 5 J, 6 c_t, 7 c_n, 8 c_θ1, 9 c_θ2, 10 linear, 11 quadratic, 12 torque (flags 1/0),
 #   13 N m, 14 added mass (flag 1/0), 15 μ_n, 16 μ_θ, 17 m (displaced fluid mass of a neutrally
-#   buoyant link, for the pressure-gradient force of a non-constant current), 18… the packed
-#   current field (uwsnake.currents, CURRENT_SIZE floats), then V (N×N), l K (N×N), row-major.
-_P_CURRENT = PLANT_HEADER + 14
+#   buoyant link, for the pressure-gradient force of a non-constant current), 18 l (half the link
+#   length), 19… the packed current field (uwsnake.currents, CURRENT_SIZE floats), then V (N×N),
+#   l K (N×N), row-major.
+_P_L = PLANT_HEADER + 14
+_P_CURRENT = PLANT_HEADER + 15
 _P_SCALARS = _P_CURRENT + CURRENT_SIZE
 #: Length of the complex model's parameter vector before its matrices (other kernels that append
 #: to it, like the feedback-linearising joint law, find their part at ``COMPLEX_PARAM_HEAD + 2 N²``).
 COMPLEX_PARAM_HEAD = _P_SCALARS
+#: Below this ratio κ = J / (m l²) :func:`complex_derivatives` solves (2.18a) by Cholesky on the dense M
+#: instead of the O(N) form (whose round-off grows like 1/κ; see :func:`chain_inertia_solve`).
+KAPPA_MIN = 1e-3
 
 
 # ============================================================================ kernels
+@njit
+def chain_solve2(a, b, m):  # pragma: no cover - compiled
+    """Solve ``(D Dᵀ) w = q`` in place for two right-hand sides ``a``, ``b`` (length ``m = N − 1``).
+
+    ``D Dᵀ`` is the constant tridiagonal matrix (2 on the diagonal, −1 beside it) of Section 2.1.
+    Since D has full row rank, ``(D Dᵀ)⁻¹ = D̄ᵀ D̄`` with the pseudo-inverse ``D̄ = Dᵀ(D Dᵀ)⁻¹``,
+    and ``D̄ q`` is the solution of ``D y = q`` with zero mean: ``y_i = −Σ_{k<i} q_k`` (a running
+    sum), minus its mean (``D e = 0``). Likewise ``D̄ᵀ y = Cᵀ P y`` with ``P = I − e eᵀ/N`` and
+    ``(Cᵀ g)_k = −Σ_{i>k} g_i``. So the solve is one running sum forward, one mean and one running
+    sum backward — O(N), with one division per call (by N) instead of an LDLᵀ sweep with a factor
+    per element. With it ``K = Aᵀ (D Dᵀ)⁻¹ D`` and ``V = Aᵀ (D Dᵀ)⁻¹ A`` act on a vector in O(N)
+    (A and D are bidiagonal).
+    """
+    ya = 0.0
+    yb = 0.0
+    sa = 0.0
+    sb = 0.0
+    for k in range(m):                                  # y_{k+1} = y_k − q_k (y_0 = 0), in place
+        ya -= a[k]
+        yb -= b[k]
+        a[k] = ya
+        b[k] = yb
+        sa += ya
+        sb += yb
+    inv_n = 1.0 / (m + 1.0)
+    ma = sa * inv_n                                     # the mean of y_0 … y_m
+    mb = sb * inv_n
+    za = 0.0
+    zb = 0.0
+    for k in range(m - 1, -1, -1):                      # w_k = −Σ_{i>k} (y_i − mean)
+        za -= a[k] - ma
+        zb -= b[k] - mb
+        a[k] = za
+        b[k] = zb
+
+
+@njit
+def complex_link_forces(t, x, p, s, c, fx, fy, F, w):  # pragma: no cover - compiled
+    """The link forces and the torque-free right-hand side ``F_θ`` of (2.18), all O(N).
+
+    Fills ``s``, ``c`` (sin θ, cos θ), the link forces ``fx``, ``fy`` (drag (2.13) on the link
+    velocities (2.6) relative to the current at each link, plus the current's pressure gradient and,
+    with added mass, the velocity-dependent part of (2.9)/(2.15)) and
+    ``F = −W_θ θ̇² + τ_R + l S_θ K f_x − l C_θ K f_y``; ``w`` is scratch (N−1). Returns ``Σ f``.
+
+    The chain operators are never formed: with ``K = Aᵀ(DDᵀ)⁻¹D``, ``V = Aᵀ(DDᵀ)⁻¹A`` (A and D
+    bidiagonal) and :func:`chain_solve2`,
+
+    * (2.6) ``Ẋ = l Kᵀ S θ̇ + e ṗ_x = l Dᵀ (DDᵀ)⁻¹ A (S θ̇) + e ṗ_x``, ``Ẏ = −l Dᵀ (DDᵀ)⁻¹ A (C θ̇) + e ṗ_y``;
+    * (2.4) ``X = −l Kᵀ cos θ + e p_x``, ``Y = −l Kᵀ sin θ + e p_y`` (fields that vary in space);
+    * ``W_θ θ̇² = m l² V∘sin(θ_i − θ_j) θ̇² = m l² (S V C θ̇² − C V S θ̇²)``, so that
+      ``F_i = s_i P_x,i − c_i P_y,i + τ_R,i`` with ``P_x = Aᵀ(DDᵀ)⁻¹ (l D f_x − m l² A C θ̇²)`` and
+      ``P_y = Aᵀ(DDᵀ)⁻¹ (l D f_y − m l² A S θ̇²)``.
+
+    This equals the dense products with the stored V and l K up to round-off (tests/models/test_complex_kernel.py).
+    """
+    n = int(p[1])
+    m = n - 1
+    ml2 = p[4]
+    c_t = p[6]
+    c_n = p[7]
+    c_th1 = p[8]
+    c_th2 = p[9]
+    lin = p[10] != 0.0
+    quad = p[11] != 0.0
+    torque = p[12] != 0.0
+    am = p[14] != 0.0
+    mu_n = p[15]
+    m_f = p[17]
+    l = p[_P_L]
+    ckind = int(p[_P_CURRENT])
+    ko = _P_SCALARS + n * n                             # l K[i, j] = p[ko + i n + j] (added mass only)
+    for i in range(n):
+        s[i] = math.sin(x[i])
+        c[i] = math.cos(x[i])
+    px = x[n]
+    py = x[n + 1]
+    pdx = x[2 * n + 2]
+    pdy = x[2 * n + 3]
+    if ckind >= 2:                                      # link CMs (2.4): (DDᵀ)⁻¹ A cos θ, (DDᵀ)⁻¹ A sin θ in fx, fy
+        for k in range(m):
+            fx[k] = c[k] + c[k + 1]
+            fy[k] = s[k] + s[k + 1]
+        chain_solve2(fx, fy, m)
+    for k in range(m):                                  # (2.6): (DDᵀ)⁻¹ A S θ̇, (DDᵀ)⁻¹ A C θ̇ in F, w
+        F[k] = s[k] * x[n + 2 + k] + s[k + 1] * x[n + 3 + k]
+        w[k] = c[k] * x[n + 2 + k] + c[k + 1] * x[n + 3 + k]
+    chain_solve2(F, w, m)
+    vcx = p[_P_CURRENT + 1]                             # the constant current (kind 0): no call, no gradient
+    vcy = p[_P_CURRENT + 2]
+    ut = 0.0
+    vt = 0.0
+    ux = 0.0
+    uy = 0.0
+    vx = 0.0
+    vy = 0.0
+    sum_fx = 0.0
+    sum_fy = 0.0
+    prev_px = 0.0                                       # the previous link's chain values (Dᵀ w)_i = w_i − w_{i−1}
+    prev_py = 0.0
+    prev_vx = 0.0
+    prev_vy = 0.0
+    for i in range(n):
+        cur_vx = F[i] if i < m else 0.0
+        cur_vy = w[i] if i < m else 0.0
+        xd = l * (cur_vx - prev_vx) + pdx
+        yd = -l * (cur_vy - prev_vy) + pdy
+        prev_vx = cur_vx
+        prev_vy = cur_vy
+        if ckind != 0:
+            xi = px
+            yi = py
+            if ckind >= 2:                              # fields that vary in space: at the link CM (2.4)
+                cur_px = fx[i] if i < m else 0.0
+                cur_py = fy[i] if i < m else 0.0
+                xi -= l * (cur_px - prev_px)
+                yi -= l * (cur_py - prev_py)
+                prev_px = cur_px
+                prev_py = cur_py
+            vcx, vcy, ut, vt, ux, uy, vx, vy = current_at(p, _P_CURRENT, xi, yi, t)
+        rx = xd - vcx
+        ry = yd - vcy
+        gx, gy = link_drag(s[i], c[i], rx, ry, c_t, c_n, lin, quad)
+        if ckind != 0:                                  # pressure gradient of the fluid: m Dv_c/Dt
+            gx += m_f * (ut + ux * vcx + uy * vcy)
+            gy += m_f * (vt + vx * vcx + vy * vcy)
+        if am:                                          # (2.9)/(2.15): the velocity-dependent part
+            bi = 0.0
+            for j in range(n):
+                d = x[n + 2 + j]
+                bi -= p[ko + j * n + i] * (s[i] * c[j] - c[i] * s[j]) * d * d
+            dvx = ut + ux * xd + uy * yd                # v̇_c along the link's path
+            dvy = vt + vx * xd + vy * yd
+            q = bi - (-s[i] * dvx + c[i] * dvy) - x[n + 2 + i] * (c[i] * rx + s[i] * ry)
+            gx += mu_n * s[i] * q                       # −μ_n n_i q
+            gy -= mu_n * c[i] * q
+        fx[i] = gx
+        fy[i] = gy
+        sum_fx += gx
+        sum_fy += gy
+    for k in range(m):                                  # l D f − m l² A (C θ̇², S θ̇²), then (DDᵀ)⁻¹
+        d0 = x[n + 2 + k]
+        d1 = x[n + 3 + k]
+        F[k] = l * (fx[k] - fx[k + 1]) - ml2 * (c[k] * d0 * d0 + c[k + 1] * d1 * d1)
+        w[k] = l * (fy[k] - fy[k + 1]) - ml2 * (s[k] * d0 * d0 + s[k + 1] * d1 * d1)
+    chain_solve2(F, w, m)
+    nx = 0.0                                            # Aᵀ: (Aᵀ w)_i = w_{i−1} + w_i, from the last row down
+    ny = 0.0
+    for i in range(n - 1, -1, -1):
+        wx = F[i - 1] if i > 0 else 0.0
+        wy = w[i - 1] if i > 0 else 0.0
+        Fi = s[i] * (wx + nx) - c[i] * (wy + ny)
+        if torque:                                      # (2.16)
+            Fi += link_fluid_torque(x[n + 2 + i], c_th1, c_th2)
+        F[i] = Fi
+        nx = wx
+        ny = wy
+    return sum_fx, sum_fy
+
+
 @njit
 def complex_dynamics_terms(t, x, p, M, F, fx, fy, G):  # pragma: no cover - compiled
     """The torque-free terms of (2.18) at time ``t`` and state ``x``, with the fluid forces of the
@@ -49,6 +215,7 @@ def complex_dynamics_terms(t, x, p, M, F, fx, fy, G):  # pragma: no cover - comp
     velocities (2.6) relative to the current at each link's position ``v_c(X_i, Y_i, t)``, plus, for a
     non-constant current, the pressure-gradient (Froude–Krylov) force ``m Dv_c/Dt`` of the fluid
     that the neutrally buoyant link displaces (zero for Assumption 2's constant current).
+    F and f are computed in O(N) (:func:`complex_link_forces`); only M is formed densely.
 
     With added mass the link force (2.9) is ``f_A,i = −μ_n n_i (d/dt v_n,rel,i)`` with
     ``n_i = [−sin θ_i, cos θ_i]``, and (2.15) gives ``d/dt v_n,rel,i = n_iᵀ(a_i − v̇_c,i) − θ̇_i v_t,rel,i``
@@ -65,102 +232,22 @@ def complex_dynamics_terms(t, x, p, M, F, fx, fy, G):  # pragma: no cover - comp
     n = int(p[1])
     ml2 = p[4]
     J = p[5]
-    c_t = p[6]
-    c_n = p[7]
-    c_th1 = p[8]
-    c_th2 = p[9]
-    lin = p[10] != 0.0
-    quad = p[11] != 0.0
-    torque = p[12] != 0.0
     nm = p[13]
     am = p[14] != 0.0
     mu_n = p[15]
     mu_th = p[16]
-    m_f = p[17]
-    ckind = int(p[_P_CURRENT])
-    vo = _P_SCALARS                                     # p[vo + i * n + j] = p[vo + i n + j] (no reshaped views:
-    ko = _P_SCALARS + n * n                             # each costs ~20 ns); l K[i, j] = p[ko + i n + j]
-    s = np.empty(2 * n)                                  # sin θ, then cos θ (one allocation)
-    c = s[n:]
-    for i in range(n):
-        s[i] = math.sin(x[i])
-        c[i] = math.cos(x[i])
-    px = x[n]
-    py = x[n + 1]
-    pdx = x[2 * n + 2]
-    pdy = x[2 * n + 3]
-    sum_fx = 0.0
-    sum_fy = 0.0
-    # (2.6) summed row by row of l K (contiguous, no reduction chain; each sum over j in the same
-    # order as Σ_j, so the same bits): fx, fy hold l Kᵀ S θ̇ and l Kᵀ C θ̇ until the drag replaces them
-    for i in range(n):
-        fx[i] = 0.0
-        fy[i] = 0.0
+    vo = _P_SCALARS                                     # V[i, j] = p[vo + i n + j], l K[i, j] = p[ko + i n + j]
+    ko = _P_SCALARS + n * n                             # (flat: no reshaped views, each costs ~20 ns)
+    s = G[:n]                                           # G holds sin θ, cos θ until it is formed (no allocation)
+    c = G[n:]
+    sum_fx, sum_fy = complex_link_forces(t, x, p, s, c, fx, fy, F, M[:n])
+    # M_θ = J I + m l² V∘cos(θ_i − θ_j), written column by column (V and M are symmetric: contiguous)
     for j in range(n):
-        d = x[n + 2 + j]
         sj = s[j]
         cj = c[j]
         for i in range(n):
-            fx[i] += p[ko + j * n + i] * sj * d
-            fy[i] += p[ko + j * n + i] * cj * d
-    for i in range(n):
-        # (2.6): Ẋ = l Kᵀ S θ̇ + e ṗ_x, Ẏ = −l Kᵀ C θ̇ + e ṗ_y, relative to the current
-        ax = fx[i]
-        ay = fy[i]
-        xi = px
-        yi = py
-        if ckind >= 2:                                  # fields that vary in space: the link CM (2.4)
-            for j in range(n):
-                xi -= p[ko + j * n + i] * c[j]
-                yi -= p[ko + j * n + i] * s[j]
-        vcx, vcy, ut, vt, ux, uy, vx, vy = current_at(p, _P_CURRENT, xi, yi, t)
-        xd = ax + pdx
-        yd = -ay + pdy
-        rx = xd - vcx
-        ry = yd - vcy
-        fx[i], fy[i] = link_drag(s[i], c[i], rx, ry, c_t, c_n, lin, quad)
-        if ckind != 0:                                  # pressure gradient of the fluid: m Dv_c/Dt
-            fx[i] += m_f * (ut + ux * vcx + uy * vcy)
-            fy[i] += m_f * (vt + vx * vcx + vy * vcy)
-        if am:                                          # (2.9)/(2.15): the velocity-dependent part
-            bi = 0.0
-            for j in range(n):
-                d = x[n + 2 + j]
-                bi -= p[ko + j * n + i] * (s[i] * c[j] - c[i] * s[j]) * d * d
-            dvx = ut + ux * xd + uy * yd                # v̇_c along the link's path
-            dvy = vt + vx * xd + vy * yd
-            q = bi - (-s[i] * dvx + c[i] * dvy) - x[n + 2 + i] * (c[i] * rx + s[i] * ry)
-            fx[i] += mu_n * s[i] * q                    # −μ_n n_i q
-            fy[i] -= mu_n * c[i] * q
-        sum_fx += fx[i]
-        sum_fy += fy[i]
-    # M_θ, W_θ θ̇² and l K f column by column (the sums over j in order, as above); F, G[:n], G[n:]
-    # hold Σ_j l K_ij f_x,j, Σ_j l K_ij f_y,j and Σ_j V_ij sin(θ_i − θ_j) θ̇_j² until F is formed
-    wq = G[n:]
-    ky = G[:n]
-    for i in range(n):
-        F[i] = 0.0
-        ky[i] = 0.0
-        wq[i] = 0.0
-    for j in range(n):
-        d = x[n + 2 + j]
-        sj = s[j]
-        cj = c[j]
-        fxj = fx[j]
-        fyj = fy[j]
-        for i in range(n):
-            cij = c[i] * cj + s[i] * sj                 # cos(θ_i − θ_j)
-            sij = s[i] * cj - c[i] * sj                 # sin(θ_i − θ_j)
-            M[i * n + j] = ml2 * p[vo + i * n + j] * cij
-            wq[i] += p[vo + i * n + j] * sij * d * d
-            F[i] += p[ko + i * n + j] * fxj
-            ky[i] += p[ko + i * n + j] * fyj
-    for i in range(n):
-        M[i * n + i] += J
-        Fi = -ml2 * wq[i] + s[i] * F[i] - c[i] * ky[i]
-        if torque:                                      # (2.16)
-            Fi += link_fluid_torque(x[n + 2 + i], c_th1, c_th2)
-        F[i] = Fi
+            M[j * n + i] = ml2 * p[vo + j * n + i] * (c[i] * cj + s[i] * sj)
+        M[j * n + j] += J
     if not am:
         for j in range(n):
             G[j] = 0.0
@@ -199,7 +286,7 @@ def complex_dynamics_terms(t, x, p, M, F, fx, fy, G):  # pragma: no cover - comp
     iyy = mxx / det
     rx_ = ixx * sum_fx + ixy * sum_fy
     ry_ = ixy * sum_fx + iyy * sum_fy
-    for j in range(n):
+    for j in range(n):                                  # s, c are not read from here on
         G[j] = ixx * Mtp[j, 0] + ixy * Mtp[j, 1]
         G[n + j] = ixy * Mtp[j, 0] + iyy * Mtp[j, 1]
     for j in range(n):
@@ -237,6 +324,84 @@ def cholesky_solve(A, b, n):  # pragma: no cover - compiled
 
 
 @njit
+def chain_inertia_solve(s, c, kappa, J, r, n, E, h):  # pragma: no cover - compiled
+    """Solve ``M_θ θ̈ = r`` in place (``r`` becomes θ̈) in O(N), without forming M_θ (no added mass).
+
+    ``M_θ = J I + m l² (S V S + C V C)`` with ``V = Aᵀ W A``, ``W = (D Dᵀ)⁻¹``. With the
+    N×2(N−1) matrix ``Uᵀ = [S Aᵀ, C Aᵀ]`` this is ``M_θ = J I + m l² Uᵀ diag(W, W) U``, and the
+    Woodbury identity gives, with ``κ = J / (m l²)``,
+
+        ``M_θ⁻¹ = J⁻¹ (I − Uᵀ H⁻¹ U)``,   ``H = κ diag(D Dᵀ, D Dᵀ) + U Uᵀ``.
+
+    H is symmetric positive definite (κ > 0) and, ordered joint by joint (``y_k = (y_x,k, y_y,k)``,
+    joint k between links k and k+1), block tridiagonal with 2×2 blocks (``e_i = (sin θ_i, cos θ_i)``):
+    ``H_kk = 2κ I + e_k e_kᵀ + e_{k+1} e_{k+1}ᵀ``, ``H_{k,k+1} = H_{k+1,k} = −κ I + e_{k+1} e_{k+1}ᵀ``
+    (A S² Aᵀ, A S C Aᵀ, A C² Aᵀ are tridiagonal because A is bidiagonal). ``y`` are (scaled) joint
+    constraint forces. So ``θ̈ = (r − Uᵀ y) / J`` with ``H y = U r``,
+    ``(U r)_k = (s_k r_k + s_{k+1} r_{k+1}, c_k r_k + c_{k+1} r_{k+1})``,
+    ``(Uᵀ y)_i = s_i (y_x,i−1 + y_x,i) + c_i (y_y,i−1 + y_y,i)`` (``y_−1 = y_N−1 = 0``); ``H y = U r``
+    is solved by block LDLᵀ (``Σ_0 = H_00``, ``Σ_k = H_kk − B_k Σ_{k−1}⁻¹ B_k``, ``B_k = H_{k−1,k}``;
+    stable without pivoting since every Σ_k is a Schur complement of an SPD matrix): O(N) work
+    against the O(N²) formation and O(N³) Cholesky of the dense M_θ.
+
+    Round-off: ``r − Uᵀ y`` cancels by up to a factor ``‖M_θ‖ / J ≈ 1 + λ_max(V)/κ``, so the
+    relative error is ~ε (1 + λ_max(V)/κ) (λ_max(V) < 4 (N/π)²: ~1e-14 for Mamba, κ = 1/3 as for a
+    uniform rod); :func:`complex_derivatives` uses this form only for κ ≥ :data:`KAPPA_MIN`.
+    ``E`` (4 (N−1)) and ``h`` (2 (N−1)) are scratch.
+    """
+    m = n - 1
+    # forward: Σ_k, E_k = Σ_{k−1}⁻¹ B_k (stored for the back substitution), h_k = Σ_k⁻¹ g_k
+    sa = 2.0 * kappa + s[0] * s[0] + s[1] * s[1]        # Σ_0 = H_00 = [[sa, sb], [sb, sd]]
+    sb = s[0] * c[0] + s[1] * c[1]
+    sd = 2.0 * kappa + c[0] * c[0] + c[1] * c[1]
+    gx = s[0] * r[0] + s[1] * r[1]
+    gy = c[0] * r[0] + c[1] * r[1]
+    for k in range(m):
+        idet = 1.0 / (sa * sd - sb * sb)
+        ia = sd * idet                                  # Σ_k⁻¹ = [[ia, ib], [ib, id]]
+        ib = -sb * idet
+        id_ = sa * idet
+        hx = ia * gx + ib * gy
+        hy = ib * gx + id_ * gy
+        h[2 * k] = hx
+        h[2 * k + 1] = hy
+        if k == m - 1:
+            break
+        j = k + 1                                       # link shared by joints k and k+1
+        ba = s[j] * s[j] - kappa                        # B_{k+1} = [[ba, bb], [bb, bd]]
+        bb = s[j] * c[j]
+        bd = c[j] * c[j] - kappa
+        e00 = ia * ba + ib * bb                         # E_{k+1} = Σ_k⁻¹ B_{k+1}
+        e01 = ia * bb + ib * bd
+        e10 = ib * ba + id_ * bb
+        e11 = ib * bb + id_ * bd
+        E[4 * j] = e00
+        E[4 * j + 1] = e01
+        E[4 * j + 2] = e10
+        E[4 * j + 3] = e11
+        j1 = j + 1
+        sa = 2.0 * kappa + s[j] * s[j] + s[j1] * s[j1] - (ba * e00 + bb * e10)
+        sb = s[j] * c[j] + s[j1] * c[j1] - (ba * e01 + bb * e11)
+        sd = 2.0 * kappa + c[j] * c[j] + c[j1] * c[j1] - (bb * e01 + bd * e11)
+        qx = s[j] * r[j] + s[j1] * r[j1]
+        qy = c[j] * r[j] + c[j1] * r[j1]
+        gx = qx - (ba * hx + bb * hy)                   # g_{k+1} = q_{k+1} − B_{k+1} h_k
+        gy = qy - (bb * hx + bd * hy)
+    # backward: y_k = h_k − E_{k+1} y_{k+1}; then θ̈ = (r − Uᵀ y) / J from the last link down
+    yx = h[2 * (m - 1)]
+    yy = h[2 * (m - 1) + 1]
+    r[n - 1] = (r[n - 1] - s[n - 1] * yx - c[n - 1] * yy) / J
+    for k in range(m - 2, -1, -1):
+        j = k + 1
+        nyx = h[2 * k] - (E[4 * j] * yx + E[4 * j + 1] * yy)
+        nyy = h[2 * k + 1] - (E[4 * j + 2] * yx + E[4 * j + 3] * yy)
+        r[j] = (r[j] - s[j] * (nyx + yx) - c[j] * (nyy + yy)) / J
+        yx = nyx
+        yy = nyy
+    r[0] = (r[0] - s[0] * yx - c[0] * yy) / J
+
+
+@njit
 def complex_outputs(t, x, z, u, p, y):  # pragma: no cover - compiled
     """``plant_state``: the whole state."""
     for i in range(x.shape[0]):
@@ -245,9 +410,40 @@ def complex_outputs(t, x, z, u, p, y):  # pragma: no cover - compiled
 
 @njit
 def complex_derivatives(t, x, z, u, p, dx):  # pragma: no cover - compiled
-    """(2.18): ``M θ̈ = F − Dᵀu`` (solved by Cholesky, M is positive definite) and ``p̈ = r − G θ̈``
-    (``N m p̈ = Σ f_D`` without added mass); see :func:`complex_dynamics_terms`."""
+    """(2.18): ``M θ̈ = F − Dᵀu`` and ``p̈ = r − G θ̈`` (``N m p̈ = Σ f_D`` without added mass); see
+    :func:`complex_dynamics_terms`.
+
+    Without added mass (and ``κ = J/(m l²) ≥ KAPPA_MIN``) M is never formed: F and the link forces
+    come from :func:`complex_link_forces` and θ̈ from the O(N) solve :func:`chain_inertia_solve`.
+    With added mass (M is the Schur complement) or very small κ: the dense M and Cholesky.
+    """
     n = int(p[1])
+    m = n - 1
+    kappa = p[5] / p[4]
+    if p[14] == 0.0 and kappa >= KAPPA_MIN:
+        buf = np.empty(13 * n)                          # one allocation: s, c, f_x, f_y, F, w, E (4m), h (2m)
+        s = buf[:n]
+        c = buf[n:2 * n]
+        fx = buf[2 * n:3 * n]
+        fy = buf[3 * n:4 * n]
+        F = buf[4 * n:5 * n]
+        w = buf[5 * n:6 * n]
+        E = buf[6 * n:6 * n + 4 * m]
+        h = buf[6 * n + 4 * m:6 * n + 6 * m]
+        sum_fx, sum_fy = complex_link_forces(t, x, p, s, c, fx, fy, F, w)
+        for i in range(n):                              # F − Dᵀu, (Dᵀu)_i = u_i − u_{i−1}
+            if i < m:
+                F[i] -= u[i]
+            if i > 0:
+                F[i] += u[i - 1]
+        chain_inertia_solve(s, c, kappa, p[5], F, n, E, h)
+        for i in range(n + 2):
+            dx[i] = x[n + 2 + i]
+        for i in range(n):
+            dx[n + 2 + i] = F[i]
+        dx[2 * n + 2] = sum_fx / p[13]
+        dx[2 * n + 3] = sum_fy / p[13]
+        return
     buf = np.empty(n * n + 5 * n)                      # one allocation for M, F, f_x, f_y, G (flat)
     M = buf[:n * n]
     F = buf[n * n:n * n + n]
@@ -314,7 +510,7 @@ class ComplexModel(KernelBlock, AbstractRobotModel):
         par = np.concatenate([plant_header(self),
                               [p.link_mass * p.l ** 2, p.link_inertia, p.c_t, p.c_n, p.c_theta_1, p.c_theta_2,
                                float(f.linear_drag), float(f.quadratic_drag), float(f.fluid_torque), p.total_mass,
-                               float(am), p.mu_n if am else 0.0, p.mu_theta if am else 0.0, p.link_mass],
+                               float(am), p.mu_n if am else 0.0, p.mu_theta if am else 0.0, p.link_mass, p.l],
                               self.current_field.packed(),
                               self.mats.V.ravel(), (p.l * self.mats.K).ravel()])
         return Kernel(par, complex_outputs, complex_derivatives)

@@ -274,3 +274,47 @@ def package_fingerprint() -> str:
             h.update(f.read_bytes())
         _FINGERPRINT.append(h.hexdigest()[:12])
     return _FINGERPRINT[0]
+
+
+def _install_cache_stamp() -> None:
+    """Make numba's cache of every package kernel stale when any package source file changes.
+
+    numba checks only the stamp of a function's own file; a kernel that calls (and inlines) a
+    kernel or a constant of another module — the feedback-linearising law (2.46) calls
+    ``complex_dynamics_terms`` and reads ``COMPLEX_PARAM_HEAD`` — would otherwise keep machine
+    code compiled against the old version after that module changed (observed: the law read the
+    complex model's parameter vector with an outdated layout and the Chapter 2 loop diverged). The
+    stamp of files inside the package becomes (numba's own stamp, :func:`package_fingerprint`);
+    the cache stays where numba puts it (``NUMBA_CACHE_DIR`` or ``__pycache__``) and a stale
+    index is simply overwritten.
+    """
+    try:
+        from numba.core import caching
+    except ImportError:  # pragma: no cover - numba is a dependency
+        return
+    if getattr(caching.CacheImpl, "_uwsnake_stamp", False):
+        return
+    root = str(Path(__file__).resolve().parent.parent) + os.sep
+
+    class _PackageStamp:
+        def get_source_stamp(self):
+            return (super().get_source_stamp(), package_fingerprint())
+
+        @classmethod
+        def from_function(cls, py_func, py_file):
+            if not os.path.abspath(py_file).startswith(root):
+                return None
+            return super().from_function(py_func, py_file)
+
+    class _UserDir(_PackageStamp, caching.UserProvidedCacheLocator):
+        pass
+
+    class _InTree(_PackageStamp, caching.InTreeCacheLocator):
+        pass
+
+    caching.CacheImpl._locator_classes = [_UserDir, _InTree, *caching.CacheImpl._locator_classes]
+    caching.CacheImpl._uwsnake_stamp = True
+
+
+if NUMBA_AVAILABLE:
+    _install_cache_stamp()

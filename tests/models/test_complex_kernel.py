@@ -6,7 +6,7 @@ import pytest
 
 from uwsnake.currents import ShearCurrent
 from uwsnake.models.chain import chain_matrices
-from uwsnake.models.complex import (KAPPA_MIN, ComplexModel, chain_solve2, complex_derivatives,
+from uwsnake.models.complex import (CANCELLATION_MAX, ComplexModel, chain_solve2, complex_derivatives,
                                     complex_dynamics_terms)
 from uwsnake.models.hydrodynamics import FluidModel, drag_forces
 from uwsnake.params import RobotParameters
@@ -72,7 +72,7 @@ def test_link_forces_and_f_equal_the_dense_closed_form(n):
 @pytest.mark.parametrize("n, current, inertia", [
     (2, (0.05, -0.02), None), (10, (0.05, -0.02), None), (18, (0.05, -0.02), None),
     (10, ShearCurrent((0.05, -0.02), gradient=((0.0, 0.02), (0.01, 0.0))), None),
-    (10, (0.05, -0.02), 1e-7),                       # κ = J/(m l²) < KAPPA_MIN: the dense Cholesky path
+    (10, (0.05, -0.02), 1e-7),                       # N²/κ > CANCELLATION_MAX: the dense Cholesky path
 ])
 def test_derivative_solves_the_dense_equations_of_motion(n, current, inertia):
     """θ̈ from the O(N) Woodbury/block-tridiagonal solve equals ``M⁻¹(F − Dᵀu)`` with the dense M;
@@ -80,7 +80,7 @@ def test_derivative_solves_the_dense_equations_of_motion(n, current, inertia):
     rp = RobotParameters(n_links=n) if inertia is None else RobotParameters(n_links=n, link_inertia=inertia)
     model = ComplexModel(rp, current=current)
     kappa = rp.link_inertia / (rp.link_mass * rp.l ** 2)
-    assert (kappa < KAPPA_MIN) == (inertia is not None)
+    assert (n * n > CANCELLATION_MAX * kappa) == (inertia is not None)
     par = np.asarray(model.kernel().params, float)
     D = chain_matrices(n).D
     for _ in range(4):

@@ -19,7 +19,7 @@ from ..currents import CURRENT_SIZE, AbstractCurrent, current_at
 from .hydrodynamics import FluidModel, link_drag, link_fluid_torque
 
 __all__ = ["ComplexModel", "complex_dynamics_terms", "complex_derivatives", "complex_link_forces", "cholesky_solve",
-           "chain_solve2", "chain_inertia_solve", "COMPLEX_PARAM_HEAD", "KAPPA_MIN"]
+           "chain_solve2", "chain_inertia_solve", "COMPLEX_PARAM_HEAD", "CANCELLATION_MAX"]
 
 # Parameter vector of the complex model (after the plant header [kind, N, V_x, V_y]):
 #   4 m l², 5 J, 6 c_t, 7 c_n, 8 c_θ1, 9 c_θ2, 10 linear, 11 quadratic, 12 torque (flags 1/0),
@@ -33,9 +33,10 @@ _P_SCALARS = _P_CURRENT + CURRENT_SIZE
 #: Length of the complex model's parameter vector before its matrices (other kernels that append
 #: to it, like the feedback-linearising joint law, find their part at ``COMPLEX_PARAM_HEAD + 2 N²``).
 COMPLEX_PARAM_HEAD = _P_SCALARS
-#: Below this ratio κ = J / (m l²) :func:`complex_derivatives` solves (2.18a) by Cholesky on the dense M
-#: instead of the O(N) form (whose round-off grows like 1/κ; see :func:`chain_inertia_solve`).
-KAPPA_MIN = 1e-3
+#: :func:`complex_derivatives` solves (2.18a) in O(N) while ``N² / κ <= CANCELLATION_MAX`` (κ = J/(m l²)),
+#: i.e. while the O(N) form's round-off stays below ~ε·1e6 ≈ 2e-10 relative (see
+#: :func:`chain_inertia_solve`); beyond (links with almost no rotational inertia), by Cholesky on the dense M.
+CANCELLATION_MAX = 1e6
 
 
 # ============================================================================ kernels
@@ -345,8 +346,9 @@ def chain_inertia_solve(s, c, kappa, J, r, n, E, h):  # pragma: no cover - compi
     against the O(N²) formation and O(N³) Cholesky of the dense M_θ.
 
     Round-off: ``r − Uᵀ y`` cancels by up to a factor ``‖M_θ‖ / J ≈ 1 + λ_max(V)/κ``, so the
-    relative error is ~ε (1 + λ_max(V)/κ) (λ_max(V) < 4 (N/π)²: ~1e-14 for Mamba, κ = 1/3 as for a
-    uniform rod); :func:`complex_derivatives` uses this form only for κ ≥ :data:`KAPPA_MIN`.
+    relative error is ~ε (1 + λ_max(V)/κ) (λ_max(V) ≈ 4 (N/π)² < N²: ~3e-14 for Mamba, N = 10 and
+    κ = 1/3 as for a uniform rod); :func:`complex_derivatives` uses this form only while
+    ``N²/κ <= CANCELLATION_MAX``.
     ``E`` (4 (N−1)) and ``h`` (2 (N−1)) are scratch.
     """
     m = n - 1
@@ -413,14 +415,14 @@ def complex_derivatives(t, x, z, u, p, dx):  # pragma: no cover - compiled
     """(2.18): ``M θ̈ = F − Dᵀu`` and ``p̈ = r − G θ̈`` (``N m p̈ = Σ f_D`` without added mass); see
     :func:`complex_dynamics_terms`.
 
-    Without added mass (and ``κ = J/(m l²) ≥ KAPPA_MIN``) M is never formed: F and the link forces
+    Without added mass (and ``N²/κ <= CANCELLATION_MAX``, κ = J/(m l²)) M is never formed: F and the link forces
     come from :func:`complex_link_forces` and θ̈ from the O(N) solve :func:`chain_inertia_solve`.
-    With added mass (M is the Schur complement) or very small κ: the dense M and Cholesky.
+    With added mass (M is the Schur complement) or a tiny κ: the dense M and Cholesky.
     """
     n = int(p[1])
     m = n - 1
     kappa = p[5] / p[4]
-    if p[14] == 0.0 and kappa >= KAPPA_MIN:
+    if p[14] == 0.0 and n * n <= CANCELLATION_MAX * kappa:
         buf = np.empty(13 * n)                          # one allocation: s, c, f_x, f_y, F, w, E (4m), h (2m)
         s = buf[:n]
         c = buf[n:2 * n]

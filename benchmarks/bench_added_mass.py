@@ -15,7 +15,7 @@ from uwsnake.currents import VortexCurrent
 def drive(x, p, u, dx, n):
     """The plant's whole derivative: its shared term (M, F, ... of (2.18)), then the kernel."""
     k = u.shape[0]
-    uu = np.empty(k + complex_terms_size(k + 1))
+    uu = np.empty(k + complex_terms_size(p))
     uu[:k] = u
     acc = 0.0
     for j in range(n):

@@ -6,7 +6,8 @@ from __future__ import annotations
 import numpy as np
 
 from ..models.base import KIND_COMPLEX
-from ..models.complex import COMPLEX_PARAM_HEAD, ComplexModel, complex_terms_term
+from ..models.complex import (COMPLEX_PARAM_HEAD, ComplexModel, chain_inertia_apply, chain_solve2, complex_terms_dense,
+                              complex_terms_term)
 from ..models.control_oriented import _P_SCALARS as CO_P_SCALARS
 from ..models.control_oriented import (ControlOrientedModel, control_oriented_current,
                                        relative_velocity_k)
@@ -61,6 +62,11 @@ def feedback_linearizing_outputs(t, x, z, u, p, y):  # pragma: no cover - compil
     ``θ̈* = −D̄ū + e α``, ``α = (eᵀF + (M e)ᵀ D̄ ū)/(eᵀ M e)``. The torques are then the unique
     solution of ``Dᵀ u = F − M θ̈*`` (its right-hand side is orthogonal to e by construction):
     ``u = (D Dᵀ)⁻¹ D (F − M θ̈*)`` — the same u as (2.46), computed without inverting M.
+
+    Without added mass the shared term is the O(N) one (:func:`~uwsnake.models.complex.complex_terms`):
+    M is never formed, ``M e`` and ``M w`` come from
+    :func:`~uwsnake.models.complex.chain_inertia_apply`, and ``D̄ū``, ``(D Dᵀ)⁻¹`` from the running
+    sums of :func:`~uwsnake.models.complex.chain_solve2`, so the law costs O(N) too.
     """
     kp = p[0]
     kd = p[1]
@@ -70,7 +76,51 @@ def feedback_linearizing_outputs(t, x, z, u, p, y):  # pragma: no cover - compil
     k = n - 1
     xp = u[:2 * n + 4]
     r = 2 * n + 4
-    if kind == KIND_COMPLEX:
+    if kind == KIND_COMPLEX and not complex_terms_dense(mp):
+        # the O(N) form of the shared term: [F, sin θ, cos θ, r]; M_θ is applied, never formed
+        T = u[r + 3 * k:]
+        F = T[:n]
+        sn = T[n:2 * n]
+        cs = T[2 * n:3 * n]
+        kappa = mp[5] / mp[4]
+        J = mp[5]
+        buf = np.empty(4 * n + 4 * k)                   # one allocation for w, res, Me, e, and two (DDᵀ)⁻¹ pairs
+        w = buf[:n]
+        res = buf[n:2 * n]
+        me = buf[2 * n:3 * n]
+        ones = buf[3 * n:4 * n]
+        qa = buf[4 * n:4 * n + k]
+        qb = buf[4 * n + k:4 * n + 2 * k]
+        sa = buf[4 * n + 2 * k:4 * n + 3 * k]
+        sb = buf[4 * n + 3 * k:]
+        joint_pd_new_input(kp, kd, xp, n, kind, u[r:r + k], u[r + k:r + 2 * k], u[r + 2 * k:r + 3 * k], qa)
+        for j in range(k):
+            qb[j] = 0.0
+        chain_solve2(qa, qb, k)                         # (DDᵀ)⁻¹ ū
+        for i in range(n):                              # w = −D̄ū = −Dᵀ (DDᵀ)⁻¹ ū, (Dᵀq)_i = q_i − q_{i−1}
+            acc = qa[i] if i < k else 0.0
+            if i > 0:
+                acc -= qa[i - 1]
+            w[i] = -acc
+            ones[i] = 1.0
+        chain_inertia_apply(sn, cs, kappa, J, ones, me, sa, sb, n)      # M e
+        chain_inertia_apply(sn, cs, kappa, J, w, res, sa, sb, n)        # M w
+        num = 0.0
+        den = 0.0
+        for i in range(n):
+            num += F[i] - me[i] * w[i]                  # eᵀF + (Me)ᵀ D̄ū (M symmetric)
+            den += me[i]
+        alpha = num / den
+        for i in range(n):
+            res[i] = F[i] - res[i] - alpha * me[i]      # F − M θ̈*
+        for j in range(k):                              # u = (D Dᵀ)⁻¹ D (F − M θ̈*), (D v)_j = v_j − v_{j+1}
+            qa[j] = res[j] - res[j + 1]
+            qb[j] = 0.0
+        chain_solve2(qa, qb, k)
+        for i in range(k):
+            y[i] = qa[i]
+        return
+    if kind == KIND_COMPLEX:                            # the dense form (added mass, or a tiny κ)
         T = u[r + 3 * k:]                               # the shared term: M (flat row-major), F, ...
         M = T[:n * n]                                   # with added mass: the reduced M, F (p̈ eliminated)
         F = T[n * n:n * n + n]

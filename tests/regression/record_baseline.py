@@ -25,6 +25,11 @@ BASELINE = HERE / "baseline.json"
 #: estimates each metric's solver error, from which the regression test takes its tolerance
 TIGHT = HERE / "baseline_tight.json"
 TIGHT_FACTOR = 0.1
+#: the same runs with the tolerances multiplied by 1 + 1e-3: the same accuracy, another step
+#: sequence; their difference from the baseline shows how much a metric moves with the step
+#: sequence alone (a metric read at a threshold crossing, say), which the tight run can miss
+NUDGED = HERE / "baseline_nudged.json"
+NUDGE_FACTOR = 1.0 + 1e-3
 
 #: metrics that measure the computer, not the physics
 VOLATILE = {"wall_time_s", "rhs_evaluations"}
@@ -46,11 +51,11 @@ def numeric_metrics(metrics: dict) -> dict:
     return out
 
 
-def run_one(name: str, tight: bool = False) -> tuple[str, dict]:
+def run_one(name: str, tight: bool = False, factor: float | None = None) -> tuple[str, dict]:
     from uwsnake.scenarios import RunScenario, load_scenario_data
     _, data = load_scenario_data(name)
-    if tight:
-        tighten(data)
+    if tight or factor is not None:
+        tighten(data, TIGHT_FACTOR if factor is None else factor)
     if "study" in data:
         return name, run_study(name, data)
     from uwsnake.runner import simulate_scenario
@@ -86,15 +91,20 @@ def run_study(name: str, data: dict) -> dict:
     return {"kind": "study", "status": "ok" if status == 0 else "failed", "metrics": flatten(summary)}
 
 
-def tighten(data: dict) -> None:
-    """Divide the solver tolerances of a scenario (or of every run of a study) by ten."""
+def tighten(data: dict, factor: float = TIGHT_FACTOR) -> None:
+    """Multiply the solver tolerances of a scenario (or of every run of a study) by ``factor``
+    (by default divide them by ten)."""
     sol = data.setdefault("solver", {})
     for key in ("rtol", "atol"):
-        sol[key] = float(sol.get(key, 1e-5)) * TIGHT_FACTOR
+        sol[key] = float(sol.get(key, 1e-5)) * factor
 
 
 def _run_tight(name: str) -> tuple[str, dict]:
     return run_one(name, tight=True)
+
+
+def _run_nudged(name: str) -> tuple[str, dict]:
+    return run_one(name, factor=NUDGE_FACTOR)
 
 
 def main(argv=None) -> int:
@@ -102,13 +112,16 @@ def main(argv=None) -> int:
     ap.add_argument("names", nargs="*")
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--tight", action="store_true", help="record baseline_tight.json (tolerances / 10)")
+    ap.add_argument("--nudged", action="store_true",
+                    help="record baseline_nudged.json (tolerances x (1 + 1e-3): another step sequence)")
     args = ap.parse_args(argv)
     from uwsnake.scenarios import builtin_scenarios
     names = args.names or list(builtin_scenarios())
-    target = TIGHT if args.tight else BASELINE
+    target = TIGHT if args.tight else NUDGED if args.nudged else BASELINE
+    work = _run_tight if args.tight else _run_nudged if args.nudged else run_one
     base = json.loads(target.read_text()) if target.exists() else {}
     with ProcessPoolExecutor(args.jobs) as pool:
-        for name, rec in pool.map(_run_tight if args.tight else run_one, names):
+        for name, rec in pool.map(work, names):
             base[name] = rec
             print(name, rec.get("status", "study"), flush=True)
             target.write_text(json.dumps(base, indent=1, sort_keys=True, allow_nan=True) + "\n")

@@ -19,10 +19,11 @@ from pathlib import Path
 
 import pytest
 
-from .record_baseline import BASELINE, TIGHT, run_one
+from .record_baseline import BASELINE, NUDGED, TIGHT, run_one
 
 BASE = json.loads(BASELINE.read_text())
 TIGHT_BASE = json.loads(TIGHT.read_text()) if TIGHT.exists() else {}
+NUDGED_BASE = json.loads(NUDGED.read_text()) if NUDGED.exists() else {}
 SAFETY = 10.0
 RTOL = 1e-5
 ATOL = 1e-5
@@ -36,15 +37,20 @@ def _pairs(a, b):
         yield None, a, b
 
 
-def tolerance(name: str, key: str, index, value: float) -> float:
-    entry = TIGHT_BASE.get(name, {})
-    # a tight run that did not finish gives no error estimate (setbased-vhc did, until the fix in docs/reliability.md)
-    tight = entry.get("metrics", {}).get(key) if entry.get("status", "ok") == "ok" else None
-    err = 0.0
-    if tight is not None and (index is None or index < len(tight)):
-        t = tight[index] if index is not None else tight
+def _estimate(table: dict, name: str, key: str, index, value: float) -> float:
+    """|other run − baseline| of one metric, 0 when that run gives no estimate."""
+    entry = table.get(name, {})
+    # a run that did not finish gives no error estimate (setbased-vhc's tight run did, until the fix in docs/reliability.md)
+    other = entry.get("metrics", {}).get(key) if entry.get("status", "ok") == "ok" else None
+    if other is not None and (index is None or index < len(other)):
+        t = other[index] if index is not None else other
         if isinstance(t, (int, float)) and math.isfinite(t) and math.isfinite(value):
-            err = abs(t - value)
+            return abs(t - value)
+    return 0.0
+
+
+def tolerance(name: str, key: str, index, value: float) -> float:
+    err = max(_estimate(TIGHT_BASE, name, key, index, value), _estimate(NUDGED_BASE, name, key, index, value))
     return max(SAFETY * err, RTOL * abs(value) + ATOL)
 
 

@@ -219,6 +219,36 @@ def test_expression_sinusoid_distance_equals_the_builtin_one():
         assert expr.distance(p) == pytest.approx(sine.distance(p), abs=1e-9)
 
 
+@pytest.mark.parametrize("path", [ImplicitLine((1.0, -2.0), 0.6), Circle((4.0, 0.0), 3.0), Sinusoid(2.0, 12.0),
+                                  Sinusoid(1.5, 5.0, phase=0.4, offset=-1.0), Sinusoid(0.0, 3.0),
+                                  ExpressionPath(ELLIPSE)], ids=_id)
+def test_distances_of_many_points_equal_the_pointwise_distance(path):
+    """``distances`` (what the metrics call once per run) gives :meth:`distance` at every row,
+    including points on the curve, far off it (|h| of several wavelengths) and NaN input."""
+    rng = np.random.default_rng(11)
+    pts = np.vstack([rng.uniform([-12, -6], [12, 6], size=(60, 2)), [[0.0, 0.0], [3.0, 0.0], [1.0, 40.0],
+                                                                      [math.nan, 1.0]]])
+    many = path.distances(pts)
+    one = np.array([path.distance(p) for p in pts])
+    assert many.shape == (len(pts),)
+    np.testing.assert_allclose(many, one, rtol=1e-14, atol=1e-14)
+    assert math.isnan(many[-1]) and np.all(np.isfinite(many[:-1]))
+
+
+def test_sinusoid_distance_of_points_on_the_normal_is_the_offset():
+    """A point ``s`` along the unit normal from a curve point, closer than the radius of
+    curvature there, is exactly ``s`` from the curve (signed: positive above)."""
+    path = Sinusoid(2.0, 12.0)
+    k = 2 * math.pi / 12.0
+    for x in (-7.0, 0.3, 2.9, 5.0):
+        slope = 2.0 * k * math.cos(k * x)
+        curvature = abs(2.0 * k * k * math.sin(k * x)) / (1 + slope ** 2) ** 1.5
+        nrm = np.array([-slope, 1.0]) / math.hypot(slope, 1.0)
+        for s_ in (0.05, -0.05, 0.5 / max(curvature, 1.0), -0.5 / max(curvature, 1.0)):
+            q = np.array([x, 2.0 * math.sin(k * x)]) + s_ * nrm
+            assert path.distance(q) == pytest.approx(s_, abs=1e-12)
+
+
 def test_ellipse_distance_agrees_with_dense_sampling_and_known_values():
     path = ExpressionPath(ELLIPSE)
     t = np.linspace(0.0, 2 * math.pi, 200_001)

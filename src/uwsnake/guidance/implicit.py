@@ -51,7 +51,8 @@ if TYPE_CHECKING:  # imported lazily at run time: the scenario package imports t
 __all__ = ["AbstractImplicitPath", "ImplicitLine", "Circle", "Sinusoid", "ExpressionPath", "PathKernel",
            "PATH_KINDS", "path_from_mapping", "MAX_EXPRESSION_LENGTH", "KIND_LINE", "KIND_CIRCLE",
            "KIND_SINUSOID", "KIND_EXPRESSION", "line_fields", "circle_fields", "sinusoid_fields",
-           "builtin_path_fields", "builtin_path_h", "builtin_path_fields_many"]
+           "builtin_path_fields", "builtin_path_h", "builtin_path_fields_many", "sinusoid_distance",
+           "sinusoid_distances"]
 
 #: Longest accepted text of an :class:`ExpressionPath` (characters).
 MAX_EXPRESSION_LENGTH = 500
@@ -201,6 +202,15 @@ class AbstractImplicitPath(ABC):
         ray spacing may be missed.
         """
         return _numerical_distance(self, p)
+
+    def distances(self, points) -> np.ndarray:
+        """:meth:`distance` at each row of ``points`` (n, 2), m (shape (n,)).
+
+        The generic version calls :meth:`distance` point by point; the built-in paths evaluate
+        all points at once (the line and the circle in closed form, the sinusoid in compiled
+        code), which is what the metrics of a run (one distance per output sample) use."""
+        q = np.asarray(points, dtype=float).reshape(-1, 2)
+        return np.array([self.distance(r) for r in q], dtype=float)
 
 
 def _numerical_distance(path: AbstractImplicitPath, p, *, n_rays: int = 32, n_samples: int = 16,
@@ -415,6 +425,118 @@ def builtin_path_fields_many(q, prm, hv, grad, hess):  # pragma: no cover - comp
         hess[i, 1, 1] = f[5]
 
 
+@njit
+def _sine_dphi(x, px, py, prm, f):  # pragma: no cover - compiled
+    """Half the derivative of ``|q(x) − p|²`` along the sinusoid ``q(x) = (x, −h(x, 0))``."""
+    sinusoid_fields(x, 0.0, prm, f)
+    return (x - px) + (-f[0] - py) * -f[1]
+
+
+@njit
+def _sine_phi(x, px, py, prm, f):  # pragma: no cover - compiled
+    """``|q(x) − p|²`` along the sinusoid."""
+    sinusoid_fields(x, 0.0, prm, f)
+    return (x - px) ** 2 + (-f[0] - py) ** 2
+
+
+@njit
+def sinusoid_distance(px, py, prm):  # pragma: no cover - compiled
+    """Signed distance (m, positive above the curve) from ``(px, py)`` to the sinusoid ``prm``
+    (:func:`sinusoid_fields`) by a global search along x.
+
+    The curve is the graph ``y = f(x)``; the point ``(p_x, f(p_x))`` is ``|h(p)|`` away, so the
+    nearest point has ``|x − p_x| ≤ |h(p)|``. ``|q(x) − p|²`` is sampled on that interval (at
+    least 64 samples per wavelength, at most 8 193 samples), and the three best local minima are
+    refined on the bracket of their neighbouring samples: where the derivative changes sign
+    there, by bisection of the derivative down to adjacent floating-point numbers (the root to
+    rounding; the distance is stationary there, so its error is of second order), otherwise by a
+    golden-section search to ``1e-13 (1 + |p_x| + |h|)``; the smallest wins. Exact up to rounding
+    unless the interval holds more than about 128 wavelengths (|h| > 64 λ), where the sampling
+    is coarser. NaN for a non-finite ``h(p)``.
+    """
+    f = np.empty(6)
+    sinusoid_fields(px, py, prm, f)
+    hp = f[0]
+    if not math.isfinite(hp):
+        return math.nan
+    if hp == 0.0:
+        return 0.0
+    w = abs(hp)
+    lam = 2.0 * math.pi / prm[2]
+    n = int(min(max(math.ceil(2.0 * w / (lam / 64.0)) + 1, 65), 8193))
+    xs = np.linspace(px - w, px + w, n)
+    vals = np.empty(n)
+    for i in range(n):
+        vals[i] = _sine_phi(xs[i], px, py, prm, f)
+    # the three lowest interior local minima (the global minimum of the samples if none)
+    cand = np.full(3, -1)
+    cval = np.full(3, np.inf)
+    for i in range(1, n - 1):
+        v = vals[i]
+        if v <= vals[i - 1] and v <= vals[i + 1] and v < cval[2]:
+            k = 2
+            while k > 0 and v < cval[k - 1]:
+                cand[k] = cand[k - 1]
+                cval[k] = cval[k - 1]
+                k -= 1
+            cand[k] = i
+            cval[k] = v
+    if cand[0] < 0:
+        cand[0] = int(np.argmin(vals))
+    best = w * w
+    for c in range(3):
+        i = cand[c]
+        if i < 0:
+            break
+        lo = xs[max(i - 1, 0)]
+        hi = xs[min(i + 1, n - 1)]
+        dlo = _sine_dphi(lo, px, py, prm, f)
+        dhi = _sine_dphi(hi, px, py, prm, f)
+        if dlo < 0.0 < dhi:
+            for _ in range(200):                     # bisection to adjacent floats
+                mid = 0.5 * (lo + hi)
+                if not (lo < mid < hi):
+                    break
+                if _sine_dphi(mid, px, py, prm, f) < 0.0:
+                    lo = mid
+                else:
+                    hi = mid
+            x = 0.5 * (lo + hi)
+        else:                                        # golden-section search on |q - p|²
+            xtol = 1e-13 * (1.0 + abs(px) + w)
+            r = 0.5 * (math.sqrt(5.0) - 1.0)
+            a, b = lo, hi
+            x1 = b - r * (b - a)
+            x2 = a + r * (b - a)
+            f1 = _sine_phi(x1, px, py, prm, f)
+            f2 = _sine_phi(x2, px, py, prm, f)
+            for _ in range(200):
+                if b - a <= xtol:
+                    break
+                if f1 <= f2:
+                    b = x2
+                    x2 = x1
+                    f2 = f1
+                    x1 = b - r * (b - a)
+                    f1 = _sine_phi(x1, px, py, prm, f)
+                else:
+                    a = x1
+                    x1 = x2
+                    f1 = f2
+                    x2 = a + r * (b - a)
+                    f2 = _sine_phi(x2, px, py, prm, f)
+            x = 0.5 * (a + b)
+        best = min(best, _sine_phi(x, px, py, prm, f), vals[i])
+    return math.copysign(math.sqrt(best), hp)
+
+
+@njit
+def sinusoid_distances(q, prm, out):  # pragma: no cover - compiled
+    """:func:`sinusoid_distance` at the rows of ``q`` (n, 2) into ``out`` (n,)."""
+    for i in range(q.shape[0]):
+        out[i] = sinusoid_distance(q[i, 0], q[i, 1], prm)
+
+
 class _BuiltinPath(AbstractImplicitPath):
     """The Python methods of a built-in path: each calls the compiled :func:`builtin_path_fields`."""
 
@@ -488,6 +610,10 @@ class ImplicitLine(_BuiltinPath):
         """Signed distance, exact: ``h(p)`` itself (left positive), m."""
         return self.h(p)
 
+    def distances(self, points) -> np.ndarray:
+        """:meth:`distance` at the rows of ``points`` (n, 2): ``h`` there, m."""
+        return self.fields(points)[0]
+
     def describe(self) -> dict[str, Any]:
         return {"kind": "line", "point": list(self.point), "direction": self.direction}
 
@@ -521,6 +647,11 @@ class Circle(_BuiltinPath):
     def distance(self, p) -> float:
         """Signed distance, exact: ``|p − c| − r`` (negative inside), m."""
         return math.hypot(float(p[0]) - self.centre[0], float(p[1]) - self.centre[1]) - self.radius
+
+    def distances(self, points) -> np.ndarray:
+        """:meth:`distance` at the rows of ``points`` (n, 2), m."""
+        q = np.asarray(points, dtype=float).reshape(-1, 2)
+        return np.hypot(q[:, 0] - self.centre[0], q[:, 1] - self.centre[1]) - self.radius
 
     def describe(self) -> dict[str, Any]:
         return {"kind": "circle", "centre": list(self.centre), "radius": self.radius}
@@ -577,52 +708,16 @@ class Sinusoid(_BuiltinPath):
         return y.reshape(xa.shape) if xa.ndim else float(y[0])
 
     def distance(self, p) -> float:
-        """Signed distance (positive above the curve), m, by a global search along x.
+        """Signed distance (positive above the curve), m, by a global search along x
+        (compiled: :func:`sinusoid_distance`, whose docstring gives the method)."""
+        return float(sinusoid_distance(float(p[0]), float(p[1]), self._prm))
 
-        The curve is the graph ``y = f(x)``; the point ``(p_x, f(p_x))`` is ``|h(p)|`` away, so
-        the nearest point has ``|x − p_x| ≤ |h(p)|``. ``|q(x) − p|²`` is sampled on that
-        interval (at least 64 samples per wavelength, at most 8 193 samples), and the three
-        best local minima are refined by a bracketed root search (Brent) of its derivative;
-        the smallest wins. Exact up to rounding unless the interval holds more than about
-        128 wavelengths (|h| > 64 λ), where the sampling is coarser. ``f(x) = −h(x, 0)`` and
-        ``f'(x) = −∂h/∂p_x(x, 0)`` come from the compiled kernel.
-        """
-        from scipy.optimize import brentq, minimize_scalar
-
-        px, py = float(p[0]), float(p[1])
-        hp = self.h((px, py))
-        if not math.isfinite(hp):
-            return math.nan
-        if hp == 0.0:
-            return 0.0
-        w = abs(hp)
-        prm, f = self._prm, np.empty(6)
-
-        def dphi(x: float) -> float:      # half the derivative of |q(x) − p|²
-            builtin_path_fields(x, 0.0, prm, f)
-            return (x - px) + (-f[0] - py) * -f[1]
-
-        def phi(x: float) -> float:
-            builtin_path_fields(x, 0.0, prm, f)
-            return (x - px) ** 2 + (-f[0] - py) ** 2
-
-        n = int(min(max(math.ceil(2.0 * w / (self.wavelength / 64.0)) + 1, 65), 8193))
-        xs = np.linspace(px - w, px + w, n)
-        vals = (xs - px) ** 2 + (self.curve(xs) - py) ** 2
-        inner = np.flatnonzero((vals[1:-1] <= vals[:-2]) & (vals[1:-1] <= vals[2:])) + 1
-        if inner.size == 0:
-            inner = np.array([int(np.argmin(vals))])
-        best = w * w
-        for i in inner[np.argsort(vals[inner])][:3]:
-            lo, hi = xs[max(i - 1, 0)], xs[min(i + 1, n - 1)]
-            dlo, dhi = dphi(lo), dphi(hi)
-            if dlo < 0.0 < dhi:
-                x = brentq(dphi, lo, hi, xtol=1e-15, rtol=1e-15, maxiter=200)
-            else:
-                x = minimize_scalar(phi, bounds=(lo, hi), method="bounded",
-                                    options={"xatol": 1e-13 * (1.0 + abs(px) + w)}).x
-            best = min(best, phi(x), vals[i])
-        return math.copysign(math.sqrt(best), hp)
+    def distances(self, points) -> np.ndarray:
+        """:meth:`distance` at the rows of ``points`` (n, 2), m, in one compiled loop."""
+        q = np.ascontiguousarray(np.asarray(points, dtype=np.float64).reshape(-1, 2))
+        out = np.empty(q.shape[0])
+        sinusoid_distances(q, self._prm, out)
+        return out
 
     def describe(self) -> dict[str, Any]:
         return {"kind": "sinusoid", "amplitude": self.amplitude, "wavelength": self.wavelength,

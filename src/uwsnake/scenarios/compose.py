@@ -178,7 +178,7 @@ def _path_metrics(sc, result) -> dict[str, Any]:
     from ..metrics import time_average
     path = sc.guidance.path
     t = result.t
-    e = np.array([path.distance((x, y)) for x, y in zip(result["p_x"], result["p_y"])])
+    e = path.distances(np.column_stack([result["p_x"], result["p_y"]]))
     result.signals["path_error"] = e
     result.units["path_error"] = "m"
     t0 = t[0] + 0.75 * (t[-1] - t[0])

@@ -688,7 +688,7 @@ def _path_following_metrics(sc, result) -> dict[str, Any]:
     """The distance to the implicit path as the signal ``path_error`` (m), then :func:`vhc_metrics`."""
     from ..metrics import vhc_metrics
     path = sc.guidance.path
-    result.signals["path_error"] = np.array([path.distance((x, y)) for x, y in zip(result["p_x"], result["p_y"])])
+    result.signals["path_error"] = path.distances(np.column_stack([result["p_x"], result["p_y"]]))
     result.units["path_error"] = "m"
     return vhc_metrics(result, current=sc.current)
 

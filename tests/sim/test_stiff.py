@@ -112,8 +112,10 @@ def test_linear_stiff_system_matches_exact_solution():
 
 
 def test_van_der_pol_mu_1000():
-    """Van der Pol, mu = 1000: the slow phase against a tight SciPy reference, and a whole
-    relaxation cycle (with its jumps) against SciPy's BDF at the same tolerance (same algorithm)."""
+    """Van der Pol, mu = 1000: the slow phase against a tight SciPy reference; a whole
+    relaxation cycle (with its jumps) of the keep_jacobian=False variant against SciPy's BDF at
+    the same tolerance (same algorithm), and the jumps of the default integrator (8 Newton
+    iterations with a kept Jacobian: another step sequence) at SciPy's times within the grid."""
     fl, mod = bdf_module(ClosedLoop([VanDerPol(1000.0, (2.0, 0.0))]))
     fun, count = scipy_rhs(fl)
     r = run_bdf(fl, mod, 700.0, output_step=10.0)
@@ -122,14 +124,25 @@ def test_van_der_pol_mu_1000():
     np.testing.assert_allclose(r["X"][:, 0], ref.y[0], rtol=2e-3, atol=1e-5)
     np.testing.assert_allclose(r["X"][:, 1], ref.y[1], rtol=5e-3, atol=1e-6)   # v ~ 1e-3 in the slow phase
 
-    r = run_bdf(fl, mod, 3000.0, output_step=10.0)
-    assert r["code"] == 0
+    fl2, mod2 = bdf_module(fl.loop, keep_jacobian=False)
+    r2 = run_bdf(fl2, mod2, 3000.0, output_step=10.0)
+    assert r2["code"] == 0
     count[0] = 0
+    sp = solve_ivp(fun, (0.0, 3000.0), [2.0, 0.0], method="BDF", rtol=TOL, atol=TOL, t_eval=r2["t"])
+    print(f"\nVan der Pol on [0, 3000]: n_rhs {int(r2['info'][2])} (SciPy BDF {count[0]}), "
+          f"wall {r2['wall'] * 1e3:.2f} ms, max |x - x_scipy| {np.abs(r2['X'] - sp.y.T).max():.3g}")
+    np.testing.assert_allclose(r2["X"], sp.y.T, rtol=1e-5, atol=1e-6)
+    assert abs(r2["info"][2] - count[0]) <= 0.02 * count[0]
+
+    r = run_bdf(fl, mod, 3000.0, output_step=0.5)
     sp = solve_ivp(fun, (0.0, 3000.0), [2.0, 0.0], method="BDF", rtol=TOL, atol=TOL, t_eval=r["t"])
-    print(f"\nVan der Pol on [0, 3000]: n_rhs {int(r['info'][2])} (SciPy BDF {count[0]}), "
-          f"wall {r['wall'] * 1e3:.2f} ms, max |x - x_scipy| {np.abs(r['X'] - sp.y.T).max():.3g}")
-    np.testing.assert_allclose(r["X"], sp.y.T, rtol=1e-5, atol=1e-6)
-    assert abs(r["info"][2] - count[0]) <= 0.02 * count[0]
+    assert r["code"] == 0
+
+    def jumps(t, x):
+        return t[np.flatnonzero(np.sign(x[1:]) != np.sign(x[:-1]))]
+    mine, scipys = jumps(r["t"], r["X"][:, 0]), jumps(sp.t, sp.y[0])
+    assert len(mine) == len(scipys) == 3                   # a period of (3 - 2 ln 2) mu = 1614 s
+    np.testing.assert_allclose(mine, scipys, atol=1.0)     # two grid steps of 1614 s
 
 
 def sampled_lag_loop():

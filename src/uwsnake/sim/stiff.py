@@ -67,7 +67,17 @@ Differences from SciPy, none of which changes the method's accuracy:
   recomputes it as above. Loops sampled every 0.1 s restart 10 times a second, so this saves most
   of the Jacobian evaluations; the step sequence differs from SciPy's only through Newton
   convergence. The first segment always builds its Jacobian. With it off, the steps are SciPy's
-  up to rounding.
+  up to rounding;
+* with ``KEEP_JACOBIAN`` a Newton solve may take up to ``_BDF_NEWTON_ITER_LIMIT = 8`` iterations
+  (SciPy: 4), with SciPy's rate test written for that limit (give up when ``rate >= 1`` or when
+  ``rate^(8 - k) / (1 - rate) |dy|`` predicts no convergence within the limit). An iteration costs
+  one evaluation, a Jacobian ``n + 1`` (32 on the VHC loops); SciPy's limit makes a Jacobian that
+  is a few steps old fail at a contraction rate of only 0.2–0.4 (the corrections of an order-4
+  step start near the error estimate and must fall below ``newton_tol``, 3e-3 at rtol = 1e-5),
+  and on ``vhc-straight-line`` two thirds of all evaluations were such Jacobians. The limit
+  changes nothing else: the converged iterate meets the same ``newton_tol``, and the step-size
+  safety factor is SciPy's ``0.9 (2·4 + 1) / (2·4 + n_iter)`` with the iterations taken (a slow
+  solve still shortens the next step). docs/stiff.md, "Where the evaluations go", has the counts.
 """
 
 from __future__ import annotations
@@ -81,6 +91,8 @@ BDF_INTEGRATOR = '''
 KEEP_JACOBIAN = True
 _BDF_EPS = 2.220446049250313e-16
 _BDF_NEWTON_MAXITER = 4
+# the Newton iteration limit of a run: SciPy's 4, or 8 with the uwsnake extensions (KEEP_JACOBIAN)
+_BDF_NEWTON_ITER_LIMIT = 8 if KEEP_JACOBIAN else 4
 _BDF_MIN_FACTOR = 0.2
 _BDF_MAX_FACTOR = 10.0
 _BDF_KAPPA = np.array([0.0, -0.1850, -1.0 / 9.0, -0.0823, -0.0415, 0.0])
@@ -259,7 +271,8 @@ def _bdf_jac(t, bm, y, f, z, p, ext, s, g, threshold, factor, J, ytmp, fc, fc2):
 
 @njit
 def _bdf_newton(t_new, bm, y_pred, c, psi, A, piv, scale, tol, z, p, ext, s, g, y, d, fk, dy):
-    """SciPy's solve_bdf_system: simplified Newton with the factored I - c J.
+    """SciPy's solve_bdf_system: simplified Newton with the factored I - c J, at most
+    _BDF_NEWTON_ITER_LIMIT iterations (SciPy: 4) with SciPy's rate test for that limit.
 
     y, d receive the iterate and its correction. Returns (code, iterations = evaluations):
     code 1 converged, 0 not converged, -1 a non-finite derivative at an iterate (the caller treats
@@ -271,7 +284,7 @@ def _bdf_newton(t_new, bm, y_pred, c, psi, A, piv, scale, tol, z, p, ext, s, g, 
     dy_norm_old = 0.0
     have_old = False
     k = 0
-    for k in range(_BDF_NEWTON_MAXITER):
+    for k in range(_BDF_NEWTON_ITER_LIMIT):
         _f(t_new, bm, y, z, p, ext, s, g, fk)
         if not _finite(fk):
             return -1, k + 1
@@ -282,7 +295,7 @@ def _bdf_newton(t_new, bm, y_pred, c, psi, A, piv, scale, tol, z, p, ext, s, g, 
         rate = 0.0
         if have_old:
             rate = dy_norm / dy_norm_old
-            if rate >= 1.0 or rate ** (_BDF_NEWTON_MAXITER - k) / (1.0 - rate) * dy_norm > tol:
+            if rate >= 1.0 or rate ** (_BDF_NEWTON_ITER_LIMIT - k) / (1.0 - rate) * dy_norm > tol:
                 return 0, k + 1
         for i in range(n):
             y[i] += dy[i]

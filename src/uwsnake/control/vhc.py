@@ -14,7 +14,7 @@ from typing import Sequence
 
 import numpy as np
 
-from ..models.base import PLANT_HEADER, AbstractRobotModel, plant_header, plant_joints
+from ..models.base import PLANT_HEADER, AbstractRobotModel, plant_header, plant_joint
 from ..sim.kernel import Kernel, KernelBlock, njit
 
 __all__ = ["VHCCompensators", "VHCGait", "BodyShapeController", "wrap_angle", "wrap_angle_k"]
@@ -164,13 +164,12 @@ def body_shape_outputs(t, x, z, u, p, y):  # pragma: no cover - compiled
     kuphi = p[PLANT_HEADER + 3]
     k = n - 1
     ns = 2 * n + 4
-    phi = np.empty(k)
-    dphi = np.empty(k)
-    plant_joints(kind, n, u[:ns], phi, dphi)
+    xp = u[:ns]
     ul = u[ns + 3 * k]
     uphi = u[ns + 3 * k + 1]
-    for i in range(k):
-        y[i] = (kp * (u[ns + i] - phi[i]) + kd * (u[ns + k + i] - dphi[i])
+    for i in range(k):                 # joint by joint (plant_joint): no arrays allocated per evaluation
+        phi, dphi = plant_joint(kind, n, xp, i)
+        y[i] = (kp * (u[ns + i] - phi) + kd * (u[ns + k + i] - dphi)
                 + kul * u[ns + 2 * k + i] * ul + kuphi * uphi)
 
 
@@ -184,7 +183,7 @@ class BodyShapeController(KernelBlock):
     signs are right for (2.18), where ``−Dᵀu`` drives the joints with ``φ̈ = D M⁻¹ Dᵀ u + …`` and
     ``D M⁻¹ Dᵀ`` is positive definite. On the complex model this loop is stiff (joint modes near
     −4 500 1/s for Mamba): use a stiff solver (LSODA, BDF). φ, φ̇ are the model's joint
-    coordinates (:func:`uwsnake.models.base.plant_joints`: joint angles (rad) of the complex
+    coordinates (:func:`uwsnake.models.base.plant_joint`: joint angles (rad) of the complex
     model, prismatic coordinates (m) of the control-oriented one). Output ``u`` (N−1, N·m).
     Kernel :func:`body_shape_outputs`.
     """

@@ -118,13 +118,15 @@ def path_following_outputs_core(x, u, p, f, y):  # pragma: no cover - compiled
     for the thesis's arctan). θ̇_ref is exact: μ's derivative along the estimated motion
     ``ṗ ≈ R_θN v_rel + v̂_c`` (4.8) and ``ξ̇``, with the current estimate's own rate taken as zero
     (the observer equations (4.10)–(4.11)). θ_ref is output as the angle nearest to θ_N,
-    ``θ_N − wrap(θ_N − atan2(μ_y, μ_x))``. ``y = [θ_ref, θ̇_ref, v_ref, h]``.
+    ``θ_N − wrap(θ_N − atan2(μ_y, μ_x))``. ``y = [θ_ref, θ̇_ref, v_ref, h]``. ``f`` has 14
+    floats: the six path values, then scratch for μ0 and its derivatives (one buffer, one allocation
+    per evaluation).
     """
     speed = p[0]
     k_tran = p[1]
     k_int = p[2]
     xi = x[0]
-    m = np.empty(8)
+    m = f[6:14]                                   # scratch: μ0 and its derivatives
     vector_field_k(f, xi, speed, k_tran, k_int, m)
     mu0x = m[0]
     mu0y = m[1]
@@ -158,7 +160,7 @@ def path_following_outputs_core(x, u, p, f, y):  # pragma: no cover - compiled
 @njit
 def path_following_outputs(t, x, z, u, p, y):  # pragma: no cover - compiled
     """The block's outputs for a built-in path (``p[4:]`` its parameter vector)."""
-    f = np.empty(6)
+    f = np.empty(14)
     builtin_path_fields(u[0], u[1], p[4:], f)
     path_following_outputs_core(x, u, p, f, y)
 
@@ -194,7 +196,7 @@ from uwsnake.guidance.vector_field import path_following_outputs_core, xi_rate_k
 @njit
 def path_following_outputs(t, x, z, u, p, y):  # pragma: no cover - compiled
     """The outputs of PathFollowingGuidance for this path (p[4:] is the path's prm)."""
-    f = np.empty(6)
+    f = np.empty(14)
     {fields}(u[0], u[1], p[4:], f)
     path_following_outputs_core(x, u, p, f, y)
 

@@ -210,15 +210,18 @@ def plant_velocity(kind, n, xp):  # pragma: no cover - compiled
 
 
 @njit
-def plant_joints(kind, n, xp, phi, dphi):  # pragma: no cover - compiled
-    """Joint coordinates and rates into ``phi``, ``dphi`` (N−1 each): (2.1) ``φ_i = θ_{i+1} − θ_i``
-    for the complex model (rad), the prismatic coordinates for the control-oriented one (m)."""
-    k = n - 1
+def plant_joint(kind, n, xp, i):  # pragma: no cover - compiled
+    """``(φ_i, φ̇_i)`` of joint ``i`` (0-based): (2.1) ``φ_i = θ_{i+1} − θ_i`` for the complex
+    model (rad), the prismatic coordinate for the control-oriented one (m). A kernel that needs
+    the joints one by one calls this instead of filling arrays (no allocation per evaluation)."""
     if kind == KIND_COMPLEX:
-        for i in range(k):
-            phi[i] = xp[i + 1] - xp[i]
-            dphi[i] = xp[n + 3 + i] - xp[n + 2 + i]
-    else:
-        for i in range(k):
-            phi[i] = xp[i]
-            dphi[i] = xp[k + 3 + i]
+        return xp[i + 1] - xp[i], xp[n + 3 + i] - xp[n + 2 + i]
+    return xp[i], xp[n + 2 + i]
+
+
+@njit
+def plant_joints(kind, n, xp, phi, dphi):  # pragma: no cover - compiled
+    """Joint coordinates and rates into ``phi``, ``dphi`` (N−1 each), :func:`plant_joint` for
+    each joint."""
+    for i in range(n - 1):
+        phi[i], dphi[i] = plant_joint(kind, n, xp, i)

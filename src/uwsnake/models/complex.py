@@ -18,7 +18,7 @@ from .base import PLANT_HEADER, AbstractRobotModel, plant_header
 from ..currents import CURRENT_SIZE, AbstractCurrent, current_at
 from .hydrodynamics import FluidModel, link_drag, link_fluid_torque
 
-__all__ = ["ComplexModel", "complex_dynamics_terms", "complex_derivatives", "cholesky_solve", "COMPLEX_PARAM_HEAD"]
+__all__ = ["ComplexModel", "complex_dynamics_terms", "complex_dynamics_terms_scratch", "complex_derivatives", "cholesky_solve", "COMPLEX_PARAM_HEAD"]
 
 # Parameter vector of the complex model (after the plant header [kind, N, V_x, V_y]):
 #   4 m l², 5 J, 6 c_t, 7 c_n, 8 c_θ1, 9 c_θ2, 10 linear, 11 quadratic, 12 torque (flags 1/0),
@@ -35,6 +35,12 @@ COMPLEX_PARAM_HEAD = _P_SCALARS
 # ============================================================================ kernels
 @njit
 def complex_dynamics_terms(t, x, p, M, F, fx, fy, G):  # pragma: no cover - compiled
+    """:func:`complex_dynamics_terms_scratch` with its scratch (2N floats) allocated here."""
+    return complex_dynamics_terms_scratch(t, x, p, M, F, fx, fy, G, np.empty(2 * int(p[1])))
+
+
+@njit
+def complex_dynamics_terms_scratch(t, x, p, M, F, fx, fy, G, s):  # pragma: no cover - compiled
     """The torque-free terms of (2.18) at time ``t`` and state ``x``, with the fluid forces of the
     current field and, when switched on, added mass (2.9), (2.11), (2.14), (2.15), (2.17).
 
@@ -61,6 +67,8 @@ def complex_dynamics_terms(t, x, p, M, F, fx, fy, G):  # pragma: no cover - comp
     diagonal. p̈ no longer decouples from θ̈: the 2×2 CM block ``M_pp = N m I + μ_n Σ n_i n_iᵀ`` is
     eliminated (Schur complement), ``M = M_θθ − M_θp M_pp⁻¹ M_pθ`` (symmetric positive definite),
     ``F = F_θ − M_θp M_pp⁻¹ Σ f``, ``G = M_pp⁻¹ M_pθ``, ``r = M_pp⁻¹ Σ f``.
+
+    ``s`` (2N floats) is scratch for sin θ and cos θ (the caller's buffer: no allocation here).
     """
     n = int(p[1])
     ml2 = p[4]
@@ -80,8 +88,7 @@ def complex_dynamics_terms(t, x, p, M, F, fx, fy, G):  # pragma: no cover - comp
     ckind = int(p[_P_CURRENT])
     vo = _P_SCALARS                                     # p[vo + i * n + j] = p[vo + i n + j] (no reshaped views:
     ko = _P_SCALARS + n * n                             # each costs ~20 ns); l K[i, j] = p[ko + i n + j]
-    s = np.empty(2 * n)                                  # sin θ, then cos θ (one allocation)
-    c = s[n:]
+    c = s[n:]                                            # s: sin θ, then cos θ
     for i in range(n):
         s[i] = math.sin(x[i])
         c[i] = math.cos(x[i])
@@ -248,13 +255,13 @@ def complex_derivatives(t, x, z, u, p, dx):  # pragma: no cover - compiled
     """(2.18): ``M θ̈ = F − Dᵀu`` (solved by Cholesky, M is positive definite) and ``p̈ = r − G θ̈``
     (``N m p̈ = Σ f_D`` without added mass); see :func:`complex_dynamics_terms`."""
     n = int(p[1])
-    buf = np.empty(n * n + 5 * n)                      # one allocation for M, F, f_x, f_y, G (flat)
+    buf = np.empty(n * n + 7 * n)                      # one allocation for M, F, f_x, f_y, G, sin/cos (flat)
     M = buf[:n * n]
     F = buf[n * n:n * n + n]
     fx = buf[n * n + n:n * n + 2 * n]
     fy = buf[n * n + 2 * n:n * n + 3 * n]
-    G = buf[n * n + 3 * n:]
-    rx, ry = complex_dynamics_terms(t, x, p, M, F, fx, fy, G)
+    G = buf[n * n + 3 * n:n * n + 5 * n]
+    rx, ry = complex_dynamics_terms_scratch(t, x, p, M, F, fx, fy, G, buf[n * n + 5 * n:])
     for i in range(n):                                 # F − Dᵀu, (Dᵀu)_i = u_i − u_{i−1}
         if i < n - 1:
             F[i] -= u[i]

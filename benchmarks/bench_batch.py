@@ -11,7 +11,7 @@ process after a warm-up:
   (compiled, one core), and, for the Chapter 2 loop, the process pool of ``--jobs`` workers
   that re-imports, rebuilds and simulates each robot (the pre-batch path of sweeps and studies).
 
-Run:  python benchmarks/bench_batch.py [--sizes 1 10 100 1000] [--jobs 2]
+Run:  python benchmarks/bench_batch.py [--sizes 1 10 100 1000] [--jobs 2] [--loops NAME ...]
 """
 
 from __future__ import annotations
@@ -76,10 +76,12 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sizes", type=int, nargs="+", default=[1, 10, 100, 1000])
     ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--loops", nargs="+", choices=list(DURATION), default=list(DURATION),
+                    help="measure only these loops (default: all four)")
     args = ap.parse_args(argv)
     print(f"{os.cpu_count()} CPUs; robot-s per wall s (higher is better)")
     print(f"{'loop':41s} {'B':>5s} {'batch':>10s} {'serial':>10s} {'pool':>10s} {'batch/serial':>13s}")
-    for name in DURATION:
+    for name in args.loops:
         warm = loops(name, 2)
         batch_run(warm)
         serial_run(warm[:1])

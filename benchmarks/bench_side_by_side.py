@@ -11,7 +11,7 @@ Printed per scenario: the real-time factor (simulated s per wall s, simulation a
 ``bench_loops.py``) of both, their ratio (new / old: > 1 is faster), and the right-hand-side
 evaluations of both (a change of the step sequence shows there).
 
-Run:  python benchmarks/bench_side_by_side.py --base /path/to/main/src [--rounds 3] [NAME ...]
+Run:  python benchmarks/bench_side_by_side.py --base /path/to/main/src [--rounds 3] [--clock cpu] [NAME ...]
 """
 
 from __future__ import annotations
@@ -27,7 +27,7 @@ DEFAULT = ["heading-experiment", "ilos-experiment-eel", "ilos-experiment-lateral
            "vhc-experiment-lateral", "obstacle-on-path", "obstacle-left", "obstacle-right", "obstacles-several"]
 
 
-def worker(name: str, repeat: int) -> None:
+def worker(name: str, repeat: int, clock: str = "wall") -> None:
     import time
     import uwsnake
     from uwsnake.scenarios import RunScenario, build_loop, load_scenario_data
@@ -36,17 +36,19 @@ def worker(name: str, repeat: int) -> None:
     sc = RunScenario.from_dict(data, name=name)
     loop = build_loop(sc)
     simulate(loop, sc.duration, output_step=sc.output_step, solver=sc.solver)          # warm-up
+    now = time.process_time if clock == "cpu" else time.perf_counter
     wall, res = float("inf"), None
     for _ in range(repeat):
-        t0 = time.perf_counter()
+        t0 = now()
         res = simulate(loop, sc.duration, output_step=sc.output_step, solver=sc.solver)
-        wall = min(wall, time.perf_counter() - t0)
+        wall = min(wall, now() - t0)
     print(json.dumps({"wall": wall, "n_rhs": res.n_rhs, "duration": sc.duration, "status": res.status,
                       "package": os.path.dirname(uwsnake.__file__)}))
 
 
-def run(variant_env: dict, name: str, repeat: int) -> dict:
-    out = subprocess.run([sys.executable, __file__, "--worker", name, "--repeat", str(repeat)], env=variant_env,
+def run(variant_env: dict, name: str, repeat: int, clock: str = "wall") -> dict:
+    out = subprocess.run([sys.executable, __file__, "--worker", name, "--repeat", str(repeat), "--clock", clock],
+                         env=variant_env,
                          check=True, capture_output=True, text=True)
     return json.loads(out.stdout.strip().splitlines()[-1])
 
@@ -58,10 +60,13 @@ def main(argv=None) -> int:
     ap.add_argument("--base-cache", default=None, help="UWSNAKE_CACHE_DIR of the base (default: <base>/../.uwcache)")
     ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--repeat", type=int, default=2)
+    ap.add_argument("--clock", choices=("wall", "cpu"), default="wall",
+                    help="time the simulations by the wall clock or by the process's CPU time (a loaded "
+                         "machine: other processes' time does not count)")
     ap.add_argument("--worker", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.worker:
-        worker(args.worker, args.repeat)
+        worker(args.worker, args.repeat, args.clock)
         return 0
     if not args.base:
         ap.error("--base is required")
@@ -75,7 +80,7 @@ def main(argv=None) -> int:
         best = {"old": None, "new": None}
         for _ in range(args.rounds):
             for key, env in (("old", base_env), ("new", new_env)):
-                r = run(env, name, args.repeat)
+                r = run(env, name, args.repeat, args.clock)
                 if best[key] is None or r["wall"] < best[key]["wall"]:
                     best[key] = r
         o, n = best["old"], best["new"]

@@ -15,6 +15,7 @@ from uwsnake.runner import simulate_scenario
 from uwsnake.scenarios import builtin_scenarios, load_scenario_data
 from uwsnake.scenarios.run import RunScenario
 from uwsnake.sim.logging import signal_unit
+from uwsnake.sim.simulate import SOLVERS
 
 SINGLE_RUNS = [n for n in builtin_scenarios() if "study" not in load_scenario_data(n)[1]]
 
@@ -32,6 +33,8 @@ PYTHON = "solver.backend='python'"
 
 def _run(name: str, duration: float, *, backend: str = PYTHON):
     _, data = load_scenario_data(name, [f"duration={duration}", backend])
+    if backend == PYTHON and data.get("solver", {}).get("method") not in (None, *SOLVERS):
+        data["solver"]["method"] = "Radau"           # a compiled-only method (RADAU5): SciPy's twin
     return simulate_scenario(RunScenario.from_dict(data, name=name))
 
 

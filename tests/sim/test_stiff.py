@@ -246,9 +246,14 @@ def _stopping_at_non_finite_iterates(source: str) -> str:
     stop = "return _stop(info, filled, t, n_rhs, 3)"
     a = "if code == -1:\n                        nonfinite = True"
     b = "if not _finite(fk):\n                            nonfinite = True\n                            break"
-    assert source.count(a) == 1 and source.count(b) == 1
-    return (source.replace(a, "if code == -1:\n                        " + stop)
-            .replace(b, "if not _finite(fk):\n                            " + stop))
+    i = source.index("\ndef integrate_bdf(")            # only the BDF (the Radau source has the same lines)
+    j = source.find("\ndef ", i + 1)
+    j = len(source) if j < 0 else j
+    bdf = source[i:j]
+    assert bdf.count(a) == 1 and bdf.count(b) == 1
+    bdf = (bdf.replace(a, "if code == -1:\n                        " + stop)
+           .replace(b, "if not _finite(fk):\n                            " + stop))
+    return source[:i] + bdf + source[j:]
 
 
 def test_non_finite_newton_iterate_reduces_the_step_instead_of_ending_the_run():

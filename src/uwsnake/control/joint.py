@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..models.base import KIND_COMPLEX
-from ..models.complex import (COMPLEX_PARAM_HEAD, ComplexModel, chain_inertia_apply, chain_solve2, complex_terms_dense,
+from ..models.complex import (ComplexModel, chain_solve2, complex_terms_force, complex_terms_mass_apply,
                               complex_terms_term)
 from ..models.control_oriented import _P_SCALARS as CO_P_SCALARS
 from ..models.control_oriented import (ControlOrientedModel, control_oriented_current,
@@ -63,10 +63,10 @@ def feedback_linearizing_outputs(t, x, z, u, p, y):  # pragma: no cover - compil
     solution of ``Dᵀ u = F − M θ̈*`` (its right-hand side is orthogonal to e by construction):
     ``u = (D Dᵀ)⁻¹ D (F − M θ̈*)`` — the same u as (2.46), computed without inverting M.
 
-    Without added mass the shared term is the O(N) one (:func:`~uwsnake.models.complex.complex_terms`):
-    M is never formed, ``M e`` and ``M w`` come from
-    :func:`~uwsnake.models.complex.chain_inertia_apply`, and ``D̄ū``, ``(D Dᵀ)⁻¹`` from the running
-    sums of :func:`~uwsnake.models.complex.chain_solve2`, so the law costs O(N) too.
+    ``D̄ū`` and ``(D Dᵀ)⁻¹`` are applied by the running sums of
+    :func:`~uwsnake.models.complex.chain_solve2`, ``M e`` and ``M w`` by
+    :func:`~uwsnake.models.complex.complex_terms_mass_apply` on the shared term: without added mass
+    that term is the O(N) one and M is never formed, so the law costs O(N) too.
     """
     kp = p[0]
     kd = p[1]
@@ -76,14 +76,9 @@ def feedback_linearizing_outputs(t, x, z, u, p, y):  # pragma: no cover - compil
     k = n - 1
     xp = u[:2 * n + 4]
     r = 2 * n + 4
-    if kind == KIND_COMPLEX and not complex_terms_dense(mp):
-        # the O(N) form of the shared term: [F, sin θ, cos θ, r]; M_θ is applied, never formed
-        T = u[r + 3 * k:]
-        F = T[:n]
-        sn = T[n:2 * n]
-        cs = T[2 * n:3 * n]
-        kappa = mp[5] / mp[4]
-        J = mp[5]
+    if kind == KIND_COMPLEX:
+        T = u[r + 3 * k:]                               # the shared term of (2.18), either form
+        F = complex_terms_force(T, mp)
         buf = np.empty(4 * n + 4 * k)                   # one allocation for w, res, Me, e, and two (DDᵀ)⁻¹ pairs
         w = buf[:n]
         res = buf[n:2 * n]
@@ -103,8 +98,8 @@ def feedback_linearizing_outputs(t, x, z, u, p, y):  # pragma: no cover - compil
                 acc -= qa[i - 1]
             w[i] = -acc
             ones[i] = 1.0
-        chain_inertia_apply(sn, cs, kappa, J, ones, me, sa, sb, n)      # M e
-        chain_inertia_apply(sn, cs, kappa, J, w, res, sa, sb, n)        # M w
+        complex_terms_mass_apply(T, mp, ones, me, sa, sb)       # M e
+        complex_terms_mass_apply(T, mp, w, res, sa, sb)         # M w
         num = 0.0
         den = 0.0
         for i in range(n):
@@ -119,48 +114,6 @@ def feedback_linearizing_outputs(t, x, z, u, p, y):  # pragma: no cover - compil
         chain_solve2(qa, qb, k)
         for i in range(k):
             y[i] = qa[i]
-        return
-    if kind == KIND_COMPLEX:                            # the dense form (added mass, or a tiny κ)
-        T = u[r + 3 * k:]                               # the shared term: M (flat row-major), F, ...
-        M = T[:n * n]                                   # with added mass: the reduced M, F (p̈ eliminated)
-        F = T[n * n:n * n + n]
-        buf = np.empty(3 * n)                           # one allocation for w, res, Me, ū
-        w = buf[:n]
-        res = buf[n:2 * n]
-        me = buf[2 * n:]
-        ubar = me[:k]                                   # ū, read before Me is formed
-        joint_pd_new_input(kp, kd, xp, n, kind, u[r:r + k], u[r + k:r + 2 * k], u[r + 2 * k:r + 3 * k], ubar)
-        a = COMPLEX_PARAM_HEAD + 2 * n * n         # D̄ = Dᵀ(DDᵀ)⁻¹ (N×(N−1)), then (DDᵀ)⁻¹ in the model vector
-        b = a + n * k                              # D̄[i, j] = mp[a + i k + j], (DDᵀ)⁻¹[i, j] = mp[b + i k + j]
-        for i in range(n):
-            acc = 0.0
-            for j in range(k):
-                acc -= mp[a + i * k + j] * ubar[j]
-            w[i] = acc                               # −D̄ū
-        # M e and F − M(w + α e) column by column: each row's sum over j in order (the same bits
-        # as the row-wise sums, without their chains of dependent additions)
-        for i in range(n):
-            me[i] = 0.0
-        for j in range(n):
-            for i in range(n):
-                me[i] += M[i * n + j]
-        num = 0.0
-        den = 0.0
-        for i in range(n):
-            num += F[i] - me[i] * w[i]               # eᵀF + (Me)ᵀ D̄ū
-            den += me[i]
-        alpha = num / den
-        for i in range(n):
-            res[i] = F[i]
-        for j in range(n):
-            wa = w[j] + alpha
-            for i in range(n):
-                res[i] -= M[i * n + j] * wa               # F − M θ̈*
-        for i in range(k):
-            acc = 0.0
-            for j in range(k):
-                acc += mp[b + i * k + j] * (res[j] - res[j + 1])
-            y[i] = acc
         return
     buf = np.empty(2 * k)                              # one allocation for ū and the bracket of (2.45)
     ubar = buf[:k]
@@ -214,9 +167,8 @@ class FeedbackLinearizingJointController(KernelBlock):
     def kernel(self) -> Kernel:
         mp = self.model.kernel().params
         terms = ()
-        if isinstance(self.model, ComplexModel):      # append D̄ and (D Dᵀ)⁻¹ for (2.46)
-            terms = (complex_terms_term(mp, "plant_state"),)      # M, F of the believed model at plant_state
-            mp = np.concatenate([mp, self.model.mats.D_bar.ravel(), self.model.mats.DDT_inv.ravel()])
+        if isinstance(self.model, ComplexModel):      # the terms of (2.18) of the believed model at plant_state
+            terms = (complex_terms_term(mp, "plant_state"),)
         return Kernel(np.concatenate([[self.gains.kp, self.gains.kd], mp]), feedback_linearizing_outputs,
                       terms=terms)
 

@@ -19,8 +19,9 @@ from ..currents import CURRENT_SIZE, AbstractCurrent, current_at
 from .hydrodynamics import FluidModel, link_drag, link_fluid_torque
 
 __all__ = ["ComplexModel", "complex_dynamics_terms", "complex_derivatives", "complex_link_forces", "cholesky_solve",
-           "chain_solve2", "chain_inertia_solve", "chain_inertia_apply", "COMPLEX_PARAM_HEAD", "CANCELLATION_MAX",
-           "complex_terms", "complex_terms_dense", "complex_terms_size", "complex_terms_term"]
+           "chain_solve2", "chain_inertia_solve", "chain_inertia_apply", "CANCELLATION_MAX",
+           "complex_terms", "complex_terms_dense", "complex_terms_size", "complex_terms_term", "complex_terms_force",
+           "complex_terms_mass_apply"]
 
 # Parameter vector of the complex model (after the plant header [kind, N, V_x, V_y]):
 #   4 m l², 5 J, 6 c_t, 7 c_n, 8 c_θ1, 9 c_θ2, 10 linear, 11 quadratic, 12 torque (flags 1/0),
@@ -31,9 +32,6 @@ __all__ = ["ComplexModel", "complex_dynamics_terms", "complex_derivatives", "com
 _P_L = PLANT_HEADER + 14
 _P_CURRENT = PLANT_HEADER + 15
 _P_SCALARS = _P_CURRENT + CURRENT_SIZE
-#: Length of the complex model's parameter vector before its matrices (other kernels that append
-#: to it, like the feedback-linearising joint law, find their part at ``COMPLEX_PARAM_HEAD + 2 N²``).
-COMPLEX_PARAM_HEAD = _P_SCALARS
 #: :func:`complex_derivatives` solves (2.18a) in O(N) while ``N² / κ <= CANCELLATION_MAX`` (κ = J/(m l²)),
 #: i.e. while the O(N) form's round-off stays below ~ε·1e6 ≈ 2e-10 relative (see
 #: :func:`chain_inertia_solve`); beyond (links with almost no rotational inertia), by Cholesky on the dense M.
@@ -476,6 +474,32 @@ def complex_terms(t, a, p, out):  # pragma: no cover - compiled
                                          out[:n], buf[2 * n:])
     out[3 * n] = sum_fx / p[13]
     out[3 * n + 1] = sum_fy / p[13]
+
+
+@njit
+def complex_terms_force(T, p):  # pragma: no cover - compiled
+    """The torque-free right-hand side F of ``M θ̈ = F − Dᵀu`` in the shared term ``T`` of
+    :func:`complex_terms` (either form) of the complex model with parameters ``p``."""
+    n = int(p[1])
+    o = n * n if complex_terms_dense(p) else 0
+    return T[o:o + n]
+
+
+@njit
+def complex_terms_mass_apply(T, p, v, out, a, b):  # pragma: no cover - compiled
+    """``out = M v`` from the shared term ``T`` of :func:`complex_terms`: the stored M (dense form,
+    summed column by column) or :func:`chain_inertia_apply` on its sin θ, cos θ (O(N) form, M never
+    formed). ``a``, ``b`` (N−1 each) are scratch."""
+    n = int(p[1])
+    if complex_terms_dense(p):
+        for i in range(n):
+            out[i] = 0.0
+        for j in range(n):
+            vj = v[j]
+            for i in range(n):
+                out[i] += T[i * n + j] * vj
+        return
+    chain_inertia_apply(T[n:2 * n], T[2 * n:3 * n], p[5] / p[4], p[5], v, out, a, b, n)
 
 
 def complex_terms_term(params: np.ndarray, at: str = "plant_state"):

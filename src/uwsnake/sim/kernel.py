@@ -353,7 +353,7 @@ def _install_cache_stamp() -> None:
 
     numba checks only the stamp of a function's own file; a kernel that calls (and inlines) a
     kernel or a constant of another module — the feedback-linearising law (2.46) calls
-    ``complex_dynamics_terms`` and reads ``COMPLEX_PARAM_HEAD`` — would otherwise keep machine
+    ``complex_terms_mass_apply``, which reads the complex model's parameter layout — would otherwise keep machine
     code compiled against the old version after that module changed (observed: the law read the
     complex model's parameter vector with an outdated layout and the Chapter 2 loop diverged). The
     stamp of files inside the package becomes (numba's own stamp, :func:`package_fingerprint`);

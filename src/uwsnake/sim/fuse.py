@@ -419,6 +419,26 @@ def _segment_start(seg, a, b, y, z, p, ext, s, g, seg_due, due_table, t_grid, Z,
 
 
 @njit
+def _segment_open(seg, seg_t, y, z, p, ext, s, g, seg_due, due_table, t_grid, Z, filled, info, ctl, f):
+    """The opening every compiled integrator makes of segment seg: its discrete updates
+    (_segment_start), the stop flag, and the derivative f at its start a, evaluated on the left of
+    its end b (bm). Returns (a, b, bm, filled, status, evaluations): status 5 stop requested,
+    3 non-finite derivative, -1 nothing to integrate (no continuous state), 0 go on."""
+    a = seg_t[seg]
+    b = seg_t[seg + 1]
+    bm = np.nextafter(b, -np.inf)
+    filled = _segment_start(seg, a, b, y, z, p, ext, s, g, seg_due, due_table, t_grid, Z, filled, info)
+    if ctl[0] != 0.0:
+        return a, b, bm, filled, 5, 0
+    if y.shape[0] == 0:
+        return a, b, bm, filled, -1, 0
+    _f(a, bm, y, z, p, ext, s, g, f)
+    if not _finite(f):
+        return a, b, bm, filled, 3, 1
+    return a, b, bm, filled, 0, 1
+
+
+@njit
 def _stop(info, filled, t, n_rhs, code):
     """Record where and why an integrator stopped; returns the status code."""
     info[0] = filled
@@ -507,19 +527,14 @@ def integrate(x0, z, p, ext, seg_t, seg_due, due_table, t_grid, X, Z, rtol, atol
     h_out = h_carry
     _start(t, info, ctl)
     for seg in range(seg_t.shape[0] - 1):
-        a = seg_t[seg]
-        b = seg_t[seg + 1]
-        bm = np.nextafter(b, -np.inf)
-        filled = _segment_start(seg, a, b, y, z, p, ext, s, g, seg_due, due_table, t_grid, Z, filled, info)
+        a, b, bm, filled, opened, spent_open = _segment_open(seg, seg_t, y, z, p, ext, s, g, seg_due, due_table,
+                                                             t_grid, Z, filled, info, ctl, f)
         t = a
-        if ctl[0] != 0.0:
-            return _stop(info, filled, t, n_rhs, 5)
-        if n == 0:
+        n_rhs += spent_open
+        if opened > 0:                 # stop requested (5) or a non-finite derivative at a (3)
+            return _stop(info, filled, t, n_rhs, opened)
+        if opened < 0:                 # no continuous state
             continue
-        _f(t, bm, y, z, p, ext, s, g, f)
-        n_rhs += 1
-        if not _finite(f):
-            return _stop(info, filled, t, n_rhs, 3)
         if h_carry > 0.0:                  # a restart: the step proposed before the segment end, at most
             h_abs = _pymin(h_carry, (1.0 if carry and seg == 0 else 0.5) * abs(b - a))   # half the segment
             # (docs/kernels.md); a step carried in by the caller at most the whole segment (docs/envs.md)

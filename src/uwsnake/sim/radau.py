@@ -9,7 +9,7 @@ that is kept across steps and across sample instants.
 
 :data:`RADAU_INTEGRATOR` is Python source appended to a fused module after
 :mod:`uwsnake.sim.fuse`'s ``_INTEGRATOR`` and :mod:`uwsnake.sim.stiff`'s ``BDF_INTEGRATOR``
-(it uses ``_f``, ``_start``, ``_stop``, ``_guard``, ``_finish``, ``_segment_start``,
+(it uses ``_f``, ``_start``, ``_stop``, ``_guard``, ``_finish``, ``_segment_open``,
 ``_initial_step``, ``_finite`` of the first and ``_bdf_jac``, ``_bdf_lu``, ``_bdf_lu_solve`` of
 the second; the LU routines serve the complex matrix as well); it defines
 
@@ -114,7 +114,7 @@ RAD_P = np.ascontiguousarray(np.array([_lagrange(np.concatenate([[0.0], RAD_C]),
 RADAU_INTEGRATOR = '''
 
 # ---------------------------------------------------------------------------- compiled Radau IIA (5)
-# (uwsnake.sim.radau; uses _f, _finite, _start, _stop, _guard, _finish, _segment_start, _initial_step
+# (uwsnake.sim.radau; uses _f, _finite, _start, _stop, _guard, _finish, _segment_open, _initial_step
 # of the Dormand-Prince part and _bdf_jac, _bdf_lu, _bdf_lu_solve of the BDF part)
 from uwsnake.sim.radau import RAD_C, RAD_T, RAD_TI, RAD_MU_REAL, RAD_MU_COMPLEX, RAD_E, RAD_P
 RAD_NEWTON_MAXITER = 6     # simplified Newton iterations at most
@@ -287,19 +287,14 @@ def integrate_radau(x0, z, p, ext, seg_t, seg_due, due_table, t_grid, X, Z, rtol
     t = seg_t[0]
     _start(t, info, ctl)
     for seg in range(seg_t.shape[0] - 1):
-        a = seg_t[seg]
-        b = seg_t[seg + 1]
-        bm = np.nextafter(b, -np.inf)
-        filled = _segment_start(seg, a, b, y, z, p, ext, s, g, seg_due, due_table, t_grid, Z, filled, info)
+        a, b, bm, filled, opened, spent_open = _segment_open(seg, seg_t, y, z, p, ext, s, g, seg_due, due_table,
+                                                             t_grid, Z, filled, info, ctl, f)
         t = a
-        if ctl[0] != 0.0:
-            return _stop(info, filled, t, n_rhs, 5)
-        if n == 0:
+        n_rhs += spent_open
+        if opened > 0:                 # stop requested (5) or a non-finite derivative at a (3)
+            return _stop(info, filled, t, n_rhs, opened)
+        if opened < 0:                 # no continuous state
             continue
-        _f(t, bm, y, z, p, ext, s, g, f)
-        n_rhs += 1
-        if not _finite(f):
-            return _stop(info, filled, t, n_rhs, 3)
         if h_carry > 0.0:
             h_abs = h_carry
         else:

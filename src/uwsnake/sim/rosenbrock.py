@@ -10,7 +10,7 @@ and across sample instants (a jump of the held command changes ``f`` but hardly 
 
 :data:`ROS_INTEGRATOR` is Python source appended to a fused module after
 :mod:`uwsnake.sim.fuse`'s ``_INTEGRATOR`` and :mod:`uwsnake.sim.stiff`'s ``BDF_INTEGRATOR``
-(it uses ``_f``, ``_start``, ``_stop``, ``_guard``, ``_finish``, ``_segment_start``,
+(it uses ``_f``, ``_start``, ``_stop``, ``_guard``, ``_finish``, ``_segment_open``,
 ``_initial_step``, ``_finite``, ``_rms`` of the first and ``_bdf_jac``, ``_bdf_lu``,
 ``_bdf_lu_solve`` of the second); it defines
 
@@ -84,7 +84,7 @@ ROS_GI = np.ascontiguousarray(ROS_GAMMA_MATRIX.sum(axis=1))            # gamma_i
 ROS_INTEGRATOR = '''
 
 # ---------------------------------------------------------------------------- compiled ROS34PW2
-# (uwsnake.sim.rosenbrock; uses _f, _finite, _rms, _start, _stop, _guard, _finish, _segment_start,
+# (uwsnake.sim.rosenbrock; uses _f, _finite, _rms, _start, _stop, _guard, _finish, _segment_open,
 # _initial_step of the Dormand-Prince part and _bdf_jac, _bdf_lu, _bdf_lu_solve of the BDF part)
 from uwsnake.sim.rosenbrock import ROS_GAMMA, ROS_A, ROS_C, ROS_M, ROS_E, ROS_CI, ROS_GI, ROS_CARRY_BASE
 ROS_JAC_AGE = 10.0         # s of simulated time a Jacobian is kept at most
@@ -189,19 +189,14 @@ def integrate_ros(x0, z, p, ext, seg_t, seg_due, due_table, t_grid, X, Z, rtol, 
     h_out = h_carry
     _start(t, info, ctl)
     for seg in range(seg_t.shape[0] - 1):
-        a = seg_t[seg]
-        b = seg_t[seg + 1]
-        bm = np.nextafter(b, -np.inf)
-        filled = _segment_start(seg, a, b, y, z, p, ext, s, g, seg_due, due_table, t_grid, Z, filled, info)
+        a, b, bm, filled, opened, spent_open = _segment_open(seg, seg_t, y, z, p, ext, s, g, seg_due, due_table,
+                                                             t_grid, Z, filled, info, ctl, f)
         t = a
-        if ctl[0] != 0.0:
-            return _stop(info, filled, t, n_rhs, 5)
-        if n == 0:
+        n_rhs += spent_open
+        if opened > 0:                 # stop requested (5) or a non-finite derivative at a (3)
+            return _stop(info, filled, t, n_rhs, opened)
+        if opened < 0:                 # no continuous state
             continue
-        _f(t, bm, y, z, p, ext, s, g, f)
-        n_rhs += 1
-        if not _finite(f):
-            return _stop(info, filled, t, n_rhs, 3)
         if h_carry > 0.0:             # at most half the segment; carried in by the caller: the whole segment
             h_abs = min(h_carry, (1.0 if carry and seg == 0 else 0.5) * abs(b - a))
         else:

@@ -4,7 +4,7 @@ Stiff loops (PD joint laws, position servos: joint modes near −4500 1/s) need 
 Feeding SciPy's LSODA or BDF with the fused compiled right-hand side hands control back to Python
 at every step and at every sample instant; :data:`BDF_INTEGRATOR` is Python source that, appended
 to a fused module (after :mod:`uwsnake.sim.fuse`'s ``_INTEGRATOR``, whose helpers ``_f``, ``_start``, ``_stop``, ``_guard``, ``_finish``,
-``_segment_start``, ``_initial_step``, ``_finite`` and ``_rms`` it uses, together with the module's ``update``, ``NS`` and ``NG``),
+``_segment_open``, ``_initial_step``, ``_finite`` and ``_rms`` it uses, together with the module's ``update``, ``NS`` and ``NG``),
 defines
 
 ``integrate_bdf(x0, z, p, ext, seg_t, seg_due, due_table, t_grid, X, Z, rtol, atol, max_step,
@@ -360,20 +360,15 @@ def integrate_bdf(x0, z, p, ext, seg_t, seg_due, due_table, t_grid, X, Z, rtol, 
     t = seg_t[0]
     _start(t, info, ctl)
     for seg in range(seg_t.shape[0] - 1):
-        a = seg_t[seg]
-        b = seg_t[seg + 1]
-        bm = np.nextafter(b, -np.inf)
-        filled = _segment_start(seg, a, b, y, z, p, ext, s, g, seg_due, due_table, t_grid, Z, filled, info)
+        a, b, bm, filled, opened, spent_open = _segment_open(seg, seg_t, y, z, p, ext, s, g, seg_due, due_table,
+                                                             t_grid, Z, filled, info, ctl, f)
         t = a
-        if ctl[0] != 0.0:
-            return _stop(info, filled, t, n_rhs, 5)
-        if n == 0:
+        n_rhs += spent_open
+        if opened > 0:                 # stop requested (5) or a non-finite derivative at a (3)
+            return _stop(info, filled, t, n_rhs, opened)
+        if opened < 0:                 # no continuous state
             continue
         # -------------------------------------------------- a fresh solver on [a, b]
-        _f(t, bm, y, z, p, ext, s, g, f)
-        n_rhs += 1
-        if not _finite(f):
-            return _stop(info, filled, t, n_rhs, 3)
         interval = abs(b - a)
         h_abs = _initial_step(t, bm, y, f, z, p, ext, s, g, ytmp, fk, scale, rtol, atol, interval, max_step, 1)
         n_rhs += 1

@@ -41,7 +41,8 @@ def test_plant_and_joint_law_share_one_term_and_agree_with_the_blocks():
     rng = np.random.default_rng(3)
     plant = ComplexModel(PRESETS["mamba"], current=(0.02, -0.01))
     shared = fuse(_loop(plant, plant))
-    assert len(shared.layout.terms) == 1 and shared.source.count("# shared term") == 1
+    signals_src = shared.source.split("def signals(")[1].split("\ndef ")[0]
+    assert len(shared.layout.terms) == 1 and signals_src.count("# shared term") == 1
     other = ComplexModel(PRESETS["mamba"].with_(link_mass=1.3 * PRESETS["mamba"].link_mass), current=(0.02, -0.01))
     mismatch = _loop(plant, other)
     apart = fuse(mismatch)
@@ -49,7 +50,12 @@ def test_plant_and_joint_law_share_one_term_and_agree_with_the_blocks():
     for loop, f in ((shared.loop, shared), (mismatch, apart)):
         np.testing.assert_array_equal(parameter_vector(loop), f.params)     # p without the source
         for x in _states(loop, rng):
-            np.testing.assert_array_equal(f.derivatives(0.4, x), loop.derivatives(0.4, x))
+            got, ref = f.derivatives(0.4, x), loop.derivatives(0.4, x)
+            if f.layout.commanded:             # the law drives its own model: the closed form of its
+                # accelerations replaces the torques and the solve (round-off; tests/sim/test_commanded.py)
+                np.testing.assert_allclose(got, ref, rtol=1e-12, atol=1e-12 * max(1.0, np.abs(ref).max()))
+            else:
+                np.testing.assert_array_equal(got, ref)
     # the mismatch shows: the joint law's torques differ from those computed on the plant's terms
     x = next(_states(mismatch, rng))
     u_true = shared.loop.block("joint_control").outputs(0.4, None, shared.loop.signals(0.4, x))["u"]

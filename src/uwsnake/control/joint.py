@@ -6,15 +6,15 @@ from __future__ import annotations
 import numpy as np
 
 from ..models.base import KIND_COMPLEX
-from ..models.complex import (ComplexModel, chain_solve2, complex_terms_force, complex_terms_mass_apply,
-                              complex_terms_term)
+from ..models.complex import (ComplexModel, chain_solve2, complex_commanded_acceleration, complex_terms_force,
+                              complex_terms_mass_apply, complex_terms_term)
 from ..models.control_oriented import _P_SCALARS as CO_P_SCALARS
 from ..models.control_oriented import (ControlOrientedModel, control_oriented_current,
                                        relative_velocity_k)
-from ..sim.kernel import Kernel, KernelBlock, njit
+from ..sim.kernel import Command, Kernel, KernelBlock, njit
 
 __all__ = ["JointGains", "FeedbackLinearizingJointController", "joint_controller_for",
-           "feedback_linearizing_outputs", "joint_pd_new_input"]
+           "feedback_linearizing_outputs", "feedback_linearizing_command", "joint_pd_new_input"]
 
 
 class JointGains:
@@ -79,37 +79,19 @@ def feedback_linearizing_outputs(t, x, z, u, p, y):  # pragma: no cover - compil
     if kind == KIND_COMPLEX:
         T = u[r + 3 * k:]                               # the shared term of (2.18), either form
         F = complex_terms_force(T, mp)
-        buf = np.empty(4 * n + 4 * k)                   # one allocation for w, res, Me, e, and two (DDᵀ)⁻¹ pairs
-        w = buf[:n]
-        res = buf[n:2 * n]
-        me = buf[2 * n:3 * n]
-        ones = buf[3 * n:4 * n]
-        qa = buf[4 * n:4 * n + k]
-        qb = buf[4 * n + k:4 * n + 2 * k]
-        sa = buf[4 * n + 2 * k:4 * n + 3 * k]
-        sb = buf[4 * n + 3 * k:]
-        joint_pd_new_input(kp, kd, xp, n, kind, u[r:r + k], u[r + k:r + 2 * k], u[r + 2 * k:r + 3 * k], qa)
-        for j in range(k):
-            qb[j] = 0.0
-        chain_solve2(qa, qb, k)                         # (DDᵀ)⁻¹ ū
-        for i in range(n):                              # w = −D̄ū = −Dᵀ (DDᵀ)⁻¹ ū, (Dᵀq)_i = q_i − q_{i−1}
-            acc = qa[i] if i < k else 0.0
-            if i > 0:
-                acc -= qa[i - 1]
-            w[i] = -acc
-            ones[i] = 1.0
-        complex_terms_mass_apply(T, mp, ones, me, sa, sb)       # M e
-        complex_terms_mass_apply(T, mp, w, res, sa, sb)         # M w
-        num = 0.0
-        den = 0.0
-        for i in range(n):
-            num += F[i] - me[i] * w[i]                  # eᵀF + (Me)ᵀ D̄ū (M symmetric)
-            den += me[i]
-        alpha = num / den
-        for i in range(n):
-            res[i] = F[i] - res[i] - alpha * me[i]      # F − M θ̈*
+        buf = np.empty(4 * n + 6 * k)                   # one allocation: ū, θ̈*, M e, M θ̈*, scratch
+        ubar = buf[:k]
+        th = buf[k:k + n]
+        me = buf[k + n:k + 2 * n]
+        res = buf[k + 2 * n:k + 3 * n]
+        scratch = buf[k + 3 * n:]
+        joint_pd_new_input(kp, kd, xp, n, kind, u[r:r + k], u[r + k:r + 2 * k], u[r + 2 * k:r + 3 * k], ubar)
+        complex_commanded_acceleration(T, mp, ubar, th, me, scratch)    # θ̈* = −D̄ū + e α
+        qa = scratch[:k]
+        qb = scratch[k:2 * k]
+        complex_terms_mass_apply(T, mp, th, res, scratch[2 * k:3 * k], scratch[3 * k:4 * k])   # M θ̈*
         for j in range(k):                              # u = (D Dᵀ)⁻¹ D (F − M θ̈*), (D v)_j = v_j − v_{j+1}
-            qa[j] = res[j] - res[j + 1]
+            qa[j] = (F[j] - res[j]) - (F[j + 1] - res[j + 1])
             qb[j] = 0.0
         chain_solve2(qa, qb, k)
         for i in range(k):
@@ -136,6 +118,20 @@ def feedback_linearizing_outputs(t, x, z, u, p, y):  # pragma: no cover - compil
         for j in range(k):
             acc += mp[o + 3 * k * k + i * k + j] * rhs[j]
         y[i] = acc
+
+
+@njit
+def feedback_linearizing_command(t, x, z, u, p, y):  # pragma: no cover - compiled
+    """The joint accelerations ``ū`` (2.47) that (2.45)/(2.46) make the model follow, in place of the
+    torques of :func:`feedback_linearizing_outputs` (same inputs): what a fused loop evaluates
+    when this law drives the very model it was built for (:class:`uwsnake.sim.kernel.Command`)."""
+    kp = p[0]
+    kd = p[1]
+    kind = int(p[2])
+    n = int(p[3])
+    k = n - 1
+    r = 2 * n + 4
+    joint_pd_new_input(kp, kd, u[:r], n, kind, u[r:r + k], u[r + k:r + 2 * k], u[r + 2 * k:r + 3 * k], y)
 
 
 class FeedbackLinearizingJointController(KernelBlock):
@@ -170,7 +166,7 @@ class FeedbackLinearizingJointController(KernelBlock):
         if isinstance(self.model, ComplexModel):      # the terms of (2.18) of the believed model at plant_state
             terms = (complex_terms_term(mp, "plant_state"),)
         return Kernel(np.concatenate([[self.gains.kp, self.gains.kd], mp]), feedback_linearizing_outputs,
-                      terms=terms)
+                      terms=terms, command=Command(feedback_linearizing_command, mp, "plant_state"))
 
 
 def joint_controller_for(model, gains: JointGains = JointGains()) -> FeedbackLinearizingJointController:

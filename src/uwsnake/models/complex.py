@@ -21,7 +21,7 @@ from .hydrodynamics import FluidModel, link_drag, link_fluid_torque
 __all__ = ["ComplexModel", "complex_dynamics_terms", "complex_derivatives", "complex_link_forces", "cholesky_solve",
            "chain_solve2", "chain_inertia_solve", "chain_inertia_apply", "CANCELLATION_MAX",
            "complex_terms", "complex_terms_dense", "complex_terms_size", "complex_terms_term", "complex_terms_force",
-           "complex_terms_mass_apply"]
+           "complex_terms_mass_apply", "complex_commanded_acceleration", "complex_commanded_derivatives"]
 
 # Parameter vector of the complex model (after the plant header [kind, N, V_x, V_y]):
 #   4 m l², 5 J, 6 c_t, 7 c_n, 8 c_θ1, 9 c_θ2, 10 linear, 11 quadratic, 12 torque (flags 1/0),
@@ -512,6 +512,71 @@ def complex_terms_term(params: np.ndarray, at: str = "plant_state"):
 
 
 @njit
+def complex_commanded_acceleration(T, p, ubar, thdd, me, scratch):  # pragma: no cover - compiled
+    """``θ̈`` of (2.18a) under the joint torques that make the joint accelerations ``φ̈ = ū`` exactly
+    (the feedback linearisation (2.46)), from the shared term ``T`` of :func:`complex_terms` (either
+    form) and ``ū`` (N−1), without the torques: ``D θ̈ = −ū`` (φ = −Dθ) fixes θ̈ up to a common
+    angular acceleration, ``θ̈ = −D̄ū + e α`` with ``D̄ = Dᵀ(DDᵀ)⁻¹``, and ``eᵀ M θ̈ = eᵀ F`` (the
+    torques drop out: ``D e = 0``) fixes ``α = (eᵀF + (M e)ᵀ D̄ū)/(eᵀ M e)`` (M symmetric).
+
+    ``thdd`` (N) receives θ̈, ``me`` (N) receives ``M e``; ``scratch`` holds 4(N−1) + N floats.
+    The joint law (2.46) (:func:`~uwsnake.control.joint.feedback_linearizing_outputs`) takes its
+    torques from this θ̈; a fused loop in which that law drives this very model uses it directly
+    (:func:`complex_commanded_derivatives`)."""
+    n = int(p[1])
+    k = n - 1
+    qa = scratch[:k]
+    qb = scratch[k:2 * k]
+    sa = scratch[2 * k:3 * k]
+    sb = scratch[3 * k:4 * k]
+    ones = scratch[4 * k:4 * k + n]
+    for j in range(k):
+        qa[j] = ubar[j]
+        qb[j] = 0.0
+    chain_solve2(qa, qb, k)                             # (DDᵀ)⁻¹ ū
+    for i in range(n):                                  # −D̄ū = −Dᵀ (DDᵀ)⁻¹ ū, (Dᵀq)_i = q_i − q_{i−1}
+        acc = qa[i] if i < k else 0.0
+        if i > 0:
+            acc -= qa[i - 1]
+        thdd[i] = -acc
+        ones[i] = 1.0
+    complex_terms_mass_apply(T, p, ones, me, sa, sb)    # M e
+    F = complex_terms_force(T, p)
+    num = 0.0
+    den = 0.0
+    for i in range(n):
+        num += F[i] - me[i] * thdd[i]                   # eᵀF + (Me)ᵀ D̄ū
+        den += me[i]
+    alpha = num / den
+    for i in range(n):
+        thdd[i] += alpha
+
+
+@njit
+def _complex_state_derivative(x, T, p, thdd, dx):  # pragma: no cover - compiled
+    """``dx`` of the complex model from its state, the shared term and ``θ̈``: the rates, θ̈ and
+    ``p̈ = r − G θ̈`` (``G = 0`` without added mass)."""
+    n = int(p[1])
+    for i in range(n + 2):
+        dx[i] = x[n + 2 + i]
+    for i in range(n):
+        dx[n + 2 + i] = thdd[i]
+    if not complex_terms_dense(p):
+        dx[2 * n + 2] = T[3 * n]
+        dx[2 * n + 3] = T[3 * n + 1]
+        return
+    nn = n * n
+    rx = T[nn + 3 * n]
+    ry = T[nn + 3 * n + 1]
+    if p[14] != 0.0:
+        for i in range(n):
+            rx -= T[nn + n + i] * thdd[i]
+            ry -= T[nn + 2 * n + i] * thdd[i]
+    dx[2 * n + 2] = rx
+    dx[2 * n + 3] = ry
+
+
+@njit
 def complex_derivatives(t, x, z, u, p, dx):  # pragma: no cover - compiled
     """(2.18): ``M θ̈ = F − Dᵀu`` and ``p̈ = r − G θ̈`` (``N m p̈ = Σ f_D`` without added mass).
 
@@ -537,12 +602,7 @@ def complex_derivatives(t, x, z, u, p, dx):  # pragma: no cover - compiled
                 acc += u[i - 1]
             F[i] = acc
         chain_inertia_solve(T[n:2 * n], T[2 * n:3 * n], p[5] / p[4], p[5], F, n, E, h)
-        for i in range(n + 2):
-            dx[i] = x[n + 2 + i]
-        for i in range(n):
-            dx[n + 2 + i] = F[i]
-        dx[2 * n + 2] = T[3 * n]
-        dx[2 * n + 3] = T[3 * n + 1]
+        _complex_state_derivative(x, T, p, F, dx)
         return
     nn = n * n
     buf = np.empty(nn + n)                             # one allocation for M and F (overwritten below)
@@ -558,18 +618,22 @@ def complex_derivatives(t, x, z, u, p, dx):  # pragma: no cover - compiled
             acc += u[i - 1]
         F[i] = acc
     cholesky_solve(M, F, n)
-    for i in range(n + 2):
-        dx[i] = x[n + 2 + i]
-    for i in range(n):
-        dx[n + 2 + i] = F[i]
-    rx = T[nn + 3 * n]
-    ry = T[nn + 3 * n + 1]
-    if p[14] != 0.0:
-        for i in range(n):
-            rx -= T[nn + n + i] * F[i]
-            ry -= T[nn + 2 * n + i] * F[i]
-    dx[2 * n + 2] = rx
-    dx[2 * n + 3] = ry
+    _complex_state_derivative(x, T, p, F, dx)
+
+
+@njit
+def complex_commanded_derivatives(t, x, z, u, p, dx):  # pragma: no cover - compiled
+    """(2.18) driven by the joint law (2.46) of this very model, with ``u = [ū (N−1), the shared
+    term]``: the commanded joint accelerations in place of the torques that realise them. θ̈ is
+    :func:`complex_commanded_acceleration` -- the θ̈ that :func:`complex_derivatives` recovers from
+    the law's torques, without computing them or solving (2.18a) (see
+    :class:`uwsnake.sim.kernel.Command`)."""
+    n = int(p[1])
+    m = n - 1
+    buf = np.empty(3 * n + 4 * m)                       # θ̈, M e, scratch
+    thdd = buf[:n]
+    complex_commanded_acceleration(u[m:], p, u[:m], thdd, buf[n:2 * n], buf[2 * n:])
+    _complex_state_derivative(x, u[m:], p, thdd, dx)
 
 
 class ComplexModel(KernelBlock, AbstractRobotModel):
@@ -616,7 +680,8 @@ class ComplexModel(KernelBlock, AbstractRobotModel):
                                float(am), p.mu_n if am else 0.0, p.mu_theta if am else 0.0, p.link_mass, p.l],
                               self.current_field.packed(),
                               self.mats.V.ravel(), (p.l * self.mats.K).ravel()])
-        return Kernel(par, complex_outputs, complex_derivatives, terms=(complex_terms_term(par),))
+        return Kernel(par, complex_outputs, complex_derivatives, terms=(complex_terms_term(par),),
+                      commanded_derivatives=complex_commanded_derivatives)
 
     def outputs(self, t: float, x: np.ndarray, u: Mapping[str, Any]) -> dict[str, Any]:
         return {"plant_state": x}

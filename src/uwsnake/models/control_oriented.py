@@ -20,8 +20,8 @@ from ..sim.kernel import Kernel, KernelBlock, njit
 from ..currents import CURRENT_SIZE, current_at
 from .base import PLANT_HEADER, AbstractRobotModel, plant_header
 
-__all__ = ["ControlOrientedModel", "control_oriented_derivatives", "relative_velocity_k", "control_oriented_current",
-           "CO_P_CURRENT"]
+__all__ = ["ControlOrientedModel", "control_oriented_derivatives", "control_oriented_commanded_derivatives",
+           "relative_velocity_k", "control_oriented_current", "CO_P_CURRENT"]
 
 # Parameter vector (after the plant header [kind, N, V_x, V_y]):
 #   4 m, 5 c_t, 6 c_n, 7 c_p, 8 λ1, 9 λ2, 10… the packed current field (uwsnake.currents,
@@ -70,6 +70,21 @@ def control_oriented_derivatives(t, x, z, u, p, dx):  # pragma: no cover - compi
     pressure-gradient force of the displaced fluid, ``N m Dv_c/Dt`` (neutral buoyancy), adds
     ``R_θᵀ Dv_c/Dt`` to (v̇_t, v̇_n); it is zero for a constant current.
     """
+    _control_oriented_derivatives(t, x, u, p, dx, False)
+
+
+@njit
+def control_oriented_commanded_derivatives(t, x, z, u, p, dx):  # pragma: no cover - compiled
+    """(2.33) driven by the joint law (2.45) of this very model, with ``u = ū`` (N−1), the joint
+    accelerations (2.47) that the law's forces realise: (2.33e) is ``v̇_φ = ū`` and the rest of
+    (2.33) as in :func:`control_oriented_derivatives` (no joint force enters it), without the
+    forces (see :class:`uwsnake.sim.kernel.Command`)."""
+    _control_oriented_derivatives(t, x, u, p, dx, True)
+
+
+@njit
+def _control_oriented_derivatives(t, x, u, p, dx, commanded):  # pragma: no cover - compiled
+    """(2.33a–h); ``commanded``: ``u`` holds the joint accelerations v̇_φ instead of the forces."""
     n = int(p[1])
     k = n - 1
     m = p[4]
@@ -95,13 +110,18 @@ def control_oriented_derivatives(t, x, z, u, p, dx):  # pragma: no cover - compi
         a1 = 0.0
         a2 = 0.0
         a3 = 0.0
-        for j in range(k):
-            a1 += p[o + 2 * kk + i * k + j] * x[k + 3 + j]
-            a2 += p[o + i * k + j] * x[j]
-            a3 += p[o + kk + i * k + j] * u[j]
+        if commanded:
+            for j in range(k):
+                a1 += p[o + 2 * kk + i * k + j] * x[k + 3 + j]
+            dx[k + 3 + i] = u[i]                                                 # (2.33e) under (2.45)
+        else:
+            for j in range(k):
+                a1 += p[o + 2 * kk + i * k + j] * x[k + 3 + j]
+                a2 += p[o + i * k + j] * x[j]
+                a3 += p[o + kk + i * k + j] * u[j]
+            dx[k + 3 + i] = (-c_n * x[k + 3 + i] + c_p * vt_rel * a2 + a3) / m   # (2.33e)
         phi_adv += x[i] * a1
         dx[i] = x[k + 3 + i]                                                     # (2.33a)
-        dx[k + 3 + i] = (-c_n * x[k + 3 + i] + c_p * vt_rel * a2 + a3) / m       # (2.33e)
     dx[k] = v_theta                                                              # (2.33b)
     dx[k + 1] = v_t * c - v_n * s                                                # (2.33c)
     dx[k + 2] = v_t * s + v_n * c                                                # (2.33d)
@@ -144,7 +164,8 @@ class ControlOrientedModel(KernelBlock, AbstractRobotModel):
         p, mats = self.params, self.mats
         par = np.concatenate([plant_header(self), [p.link_mass, p.c_t, p.c_n, p.c_p, p.lambda_1, p.lambda_2],
                               self.current_field.packed(), mats.ADT.ravel(), mats.DDT.ravel(), mats.AD_bar.ravel(), mats.DDT_inv.ravel()])
-        return Kernel(par, control_oriented_outputs, control_oriented_derivatives)
+        return Kernel(par, control_oriented_outputs, control_oriented_derivatives,
+                      commanded_derivatives=control_oriented_commanded_derivatives)
 
     def outputs(self, t: float, x: np.ndarray, u: Mapping[str, Any]) -> dict[str, Any]:
         return {"plant_state": x}

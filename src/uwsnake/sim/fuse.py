@@ -118,6 +118,8 @@ class Layout:
     #: (offset, size) of its values in s (after the signals), (offset, size) of its parameters in p
     #: (after the blocks'), and the signal it is evaluated at
     terms: tuple[tuple[int, int, int, int, str], ...] = ()
+    #: (law, model) block pairs whose torques the right-hand side skips (sim.kernel.Command)
+    commanded: tuple[tuple[str, str], ...] = ()
 
 
 def _ref(fn, alias: str, imports: list[str]) -> str:
@@ -152,6 +154,37 @@ def _plan(loop: ClosedLoop):
                 terms.append((term, at))
             uses[b.name].append(term_index[key])
     return kernels, terms, uses
+
+
+def _commanded(loop: ClosedLoop, kernels) -> dict[str, str]:
+    """``{law: model}``: the joint laws whose torques the fused right-hand side may skip (their
+    :class:`~uwsnake.sim.kernel.Command`): the law's one output feeds nothing but the ``u`` input of
+    a model whose kernel has ``commanded_derivatives``, whose parameters are the ones the law was
+    built for and whose ``plant_state`` is the state the law reads. Then ``model(law(x))`` is the
+    model's commanded form of the law's accelerations (docs/kernels.md, "Commanded accelerations")."""
+    ins, outs = loop.input_signals, loop.output_signals
+    readers: dict[str, list[tuple[Any, str]]] = {}
+    for b in loop.blocks:
+        for port, s in zip(b.input_names, ins(b.name)):
+            readers.setdefault(s, []).append((b, port))
+    pairs: dict[str, str] = {}
+    for law in loop.blocks:
+        cmd = kernels[law.name].command
+        if cmd is None or len(law.output_names) != 1 or cmd.state_input not in law.input_names:
+            continue
+        users = readers.get(outs(law.name)[0], [])
+        if len(users) != 1:
+            continue
+        model, port = users[0]
+        km = kernels[model.name]
+        if (port != "u" or km.commanded_derivatives is None or not model.state_names
+                or "plant_state" not in model.output_names
+                or ins(law.name)[law.input_names.index(cmd.state_input)]
+                != outs(model.name)[model.output_names.index("plant_state")]
+                or km.params.shape != cmd.model_params.shape or not np.array_equal(km.params, cmd.model_params)):
+            continue
+        pairs[law.name] = model.name
+    return pairs
 
 
 def _parameters(loop: ClosedLoop, kernels, terms) -> np.ndarray:
@@ -263,31 +296,47 @@ def diagram_source(loop: ClosedLoop, prefix: str = "", *, imports: list[str] | N
             available.add(f"@term {i}")
         return lines
 
-    src: list[str] = []
-    src += ["@njit", f"def {P}signals(t, x, z, p, ext, s, g):"]
-    if n_ext:
-        src += copy("s", 0, "ext", 0, n_ext)
-    available = set(loop.input_names)
-    src += term_calls(available)
-    for b in loop.order:
-        k = kernels[b.name]
-        f = _ref(k.outputs, f"{P}b{idx[b.name]}_out", imports)
-        src.append(f"    # {b.name}: {type(b).__name__}")
-        src += gather(b, available)
-        so = sig[outs(b.name)[0]][0] if b.output_names else 0
-        sn = sum(sig[s][1] for s in outs(b.name))
-        src.append(f"    {f}({args(b, f's[{so}:{so + sn}]')})")
-        available.update(outs(b.name))
-        src += term_calls(available)
-    src.append("    return")
-    src += ["", "", "@njit", f"def {P}rhs(t, x, z, p, ext, s, g, dx):", f"    {P}signals(t, x, z, p, ext, s, g)"]
+    commanded = _commanded(loop, kernels)
+
+    def signals_source(name: str, command: bool) -> list[str]:
+        lines = ["@njit", f"def {name}(t, x, z, p, ext, s, g):"]
+        if n_ext:
+            lines += copy("s", 0, "ext", 0, n_ext)
+        available = set(loop.input_names)
+        lines += term_calls(available)
+        for b in loop.order:
+            k = kernels[b.name]
+            if command and b.name in commanded:     # the law's accelerations in place of its torques
+                f = _ref(k.command.outputs, f"{P}b{idx[b.name]}_cmd", imports)
+                lines.append(f"    # {b.name}: {type(b).__name__}, commanded accelerations for {commanded[b.name]}")
+            else:
+                f = _ref(k.outputs, f"{P}b{idx[b.name]}_out", imports)
+                lines.append(f"    # {b.name}: {type(b).__name__}")
+            lines += gather(b, available)
+            so = sig[outs(b.name)[0]][0] if b.output_names else 0
+            sn = sum(sig[s][1] for s in outs(b.name))
+            lines.append(f"    {f}({args(b, f's[{so}:{so + sn}]')})")
+            available.update(outs(b.name))
+            lines += term_calls(available)
+        lines.append("    return")
+        return lines
+
+    src: list[str] = signals_source(f"{P}signals", False)
+    models = set(commanded.values())
+    if commanded:      # the right-hand side's own pass: the commanded laws write ū where their torques go
+        src += ["", ""] + signals_source(f"{P}rhs_signals", True)
+    src += ["", "", "@njit", f"def {P}rhs(t, x, z, p, ext, s, g, dx):",
+            f"    {P}{'rhs_signals' if commanded else 'signals'}(t, x, z, p, ext, s, g)"]
     for b in loop.blocks:
         if not b.state_names:
             continue
         k = kernels[b.name]
         if k.derivatives is None:
             raise ValueError(f"block {b.name!r} has states but its kernel has no derivatives function")
-        f = _ref(k.derivatives, f"{P}b{idx[b.name]}_der", imports)
+        if b.name in models:
+            f = _ref(k.commanded_derivatives, f"{P}b{idx[b.name]}_cder", imports)
+        else:
+            f = _ref(k.derivatives, f"{P}b{idx[b.name]}_der", imports)
         xs = loop.state_slice(b.name)
         src += gather(b, None)
         src.append(f"    {f}({args(b, f'dx[{xs.start}:{xs.stop}]')})")
@@ -315,7 +364,8 @@ def diagram_source(loop: ClosedLoop, prefix: str = "", *, imports: list[str] | N
             "            S[r, c] = s[idx[c]]",
             "    return"]
     layout = Layout(sig, n_sig, goff, params, n_ext,
-                    tuple((*tsig[i], *tpar[i], at) for i, (_, at) in enumerate(terms)))
+                    tuple((*tsig[i], *tpar[i], at) for i, (_, at) in enumerate(terms)),
+                    tuple(commanded.items()))
     return src, layout, p
 
 
@@ -816,8 +866,7 @@ class FusedLoop:
         info = np.zeros(4)
         y_last = np.zeros(x.size)
         ctl = np.zeros(2)                      # [stop request, run began] (sim/guards.py)
-        guards = loop_guards(loop, solver.divergence_speed)
-        garr = guard_array(guards)
+        guards, garr = self._guards(solver.divergence_speed)
         max_rhs = evaluation_budget(solver, duration=t_final - t_start, n_segments=len(seg_t) - 1, n_states=x.size)
         error = ""
         args = integrator_args(x0=x, z=z, p=self.params, ext=self._ext, seg_t=seg_t, seg_due=seg_due,
@@ -840,6 +889,15 @@ class FusedLoop:
             error = pace_message(solver, float(info[1]), int(info[2]), max_rhs, float(t_start), float(t_final))
         return self._result(code, info, y_last, error, t_grid, X, Z, method, solver,
                             stop=ctl[0], guards=guards, max_rhs=max_rhs)
+
+    def _guards(self, speed: float):
+        """The loop's divergence guards for ``solver.divergence_speed = speed`` and their array (built
+        once per speed: they depend on the loop's blocks only)."""
+        cache = self.__dict__.setdefault("_guard_cache", {})
+        if speed not in cache:
+            guards = loop_guards(self.loop, speed)
+            cache[speed] = (guards, guard_array(guards))
+        return cache[speed]
 
     def _result(self, code, info, y_last, error, t_grid, X, Z, method, solver, *, stop=0.0, guards=(),
                 max_rhs=None, params=None):
@@ -871,9 +929,10 @@ class FusedLoop:
                                                    self.params if params is None else params))
         elif code == 4:
             message = _too_many(solver, t_reached, max_rhs, float(t_grid[0]))
-        return Result(t=t_grid[:filled].copy(), states=X[:filled].copy(), state_names=names,
+        whole = filled == X.shape[0]           # X, Z belong to this run: no copy of the whole grid
+        return Result(t=t_grid[:filled].copy(), states=X if whole else X[:filled].copy(), state_names=names,
                       status=status, message=message, n_rhs=n_rhs,
-                      discrete=Z[:filled].copy(), discrete_names=self.loop.discrete_state_names)
+                      discrete=Z if whole else Z[:filled].copy(), discrete_names=self.loop.discrete_state_names)
 
     def _nonfinite_diagnosis(self, t: float, x, z, p) -> str:
         """What a failed run's last accepted state says about a non-finite derivative: the first

@@ -38,7 +38,7 @@ import numpy as np
 
 from .blocks import AbstractBlock
 
-__all__ = ["Kernel", "KernelBlock", "Term", "cache_dir", "compile_source", "cached_module", "njit", "NUMBA_AVAILABLE",
+__all__ = ["Kernel", "KernelBlock", "Term", "Command", "cache_dir", "compile_source", "cached_module", "njit", "NUMBA_AVAILABLE",
            "shape_size", "function_reference", "package_fingerprint"]
 
 try:
@@ -166,6 +166,14 @@ class Kernel:
         Generated Python source defining the functions named by strings ("" for none).
     terms : tuple of Term
         Shared terms the functions read after the inputs in ``u`` (see :class:`Term`).
+    command : Command or None
+        A joint law that makes the joint accelerations of a model what it commands (feedback
+        linearisation, (2.45)/(2.46)): how a fused loop may skip computing its torques
+        (see :class:`Command`).
+    commanded_derivatives
+        A model's derivatives when its ``u`` input holds the joint accelerations commanded by a
+        :class:`Command` of this very model instead of joint torques (same signature and ``u``
+        layout as ``derivatives``: the commanded values in place of the torques, then the terms).
     """
 
     params: np.ndarray
@@ -174,6 +182,8 @@ class Kernel:
     update: Any = None
     source: str = ""
     terms: tuple = ()
+    command: Any = None
+    commanded_derivatives: Any = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "params", np.ascontiguousarray(np.asarray(self.params, dtype=np.float64).ravel()))
@@ -189,7 +199,30 @@ class Kernel:
         mod = compile_source(self.source, prefix="kernel")
         get = (lambda f: getattr(mod, f) if isinstance(f, str) else f)
         return Kernel(self.params, get(self.outputs), get(self.derivatives), get(self.update), self.source,
-                      self.terms)
+                      self.terms, self.command, get(self.commanded_derivatives))
+
+
+@dataclass(frozen=True, eq=False)
+class Command:
+    """What a feedback-linearising joint law declares so that a fused loop can skip its torques.
+
+    Such a law computes torques ``u`` that make the model it believes in follow commanded joint
+    accelerations ū exactly (φ̈ = ū, (2.45)/(2.46)); the model then solves its equations of motion
+    for those torques and recovers the accelerations. When the law's only output feeds only the
+    ``u`` input of a model whose parameters are ``model_params`` and whose ``plant_state`` is the
+    law's ``state_input``, the two computations cancel: the fused right-hand side calls
+    ``outputs`` (same signature as the law's outputs function, writing ū in place of u) and the
+    model's ``Kernel.commanded_derivatives`` instead (docs/kernels.md, "Commanded accelerations").
+    Everything that reads signals (logging, sampled updates, observations) still sees the torques.
+    """
+
+    outputs: Any
+    model_params: np.ndarray
+    state_input: str = "plant_state"
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "model_params",
+                           np.ascontiguousarray(np.asarray(self.model_params, dtype=np.float64).ravel()))
 
 
 _EMPTY = np.zeros(0)

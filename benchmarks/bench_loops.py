@@ -7,6 +7,10 @@ For each scenario, after a warm-up run (compilation or cache load), best of ``--
 * ``RTF``      — real-time factor of the simulation alone (simulated s per wall s);
 * ``run s``    — ``simulate_scenario``: simulation + logging + metrics, in process (everything
   of ``uwsnake run`` but Python start-up, files and plots);
+* ``200 s``    — the same for the scenario run over 200 s at ``output_step = 0.01`` (the form of
+  issue 11's target: everything but start-up and plotting <= 0.2 s; a hardware-like loop at its
+  own target of 500x needs 0.4 s for the simulation alone, so for those the target is read as
+  200 s / RTF + 0.1 s);
 * ``cli s``    — ``uwsnake run NAME --no-plots`` end to end in a fresh process (start-up, import,
   cache load, simulation, logging, metrics, summary.json and timeseries.csv);
 * ``path``     — which integrator ran (compiled RK45, or SciPy's method fed by the fused rhs).
@@ -55,7 +59,8 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     names = args.names or list(builtin_scenarios())
     exe = os.path.join(os.path.dirname(sys.executable), "uwsnake")
-    print(f"{'scenario':38s} {'T [s]':>6s} {'path':>13s} {'us/rhs':>7s} {'RTF':>9s} {'run s':>7s} {'cli s':>6s}")
+    print(f"{'scenario':38s} {'T [s]':>6s} {'path':>13s} {'us/rhs':>7s} {'RTF':>9s} {'run s':>7s} {'200 s':>6s} "
+          f"{'cli s':>6s}")
     for name in names:
         sc = scenario(name)
         if sc is None:
@@ -67,6 +72,10 @@ def main(argv=None) -> int:
         wall, res = best(lambda: simulate(loop, sc.duration, output_step=sc.output_step, solver=sc.solver),
                          args.repeat)
         run_wall, _ = best(lambda: simulate_scenario(sc), max(1, args.repeat - 1))
+        _, data = load_scenario_data(name)
+        sc200 = RunScenario.from_dict({**data, "duration": 200.0, "output_step": 0.01}, name=name)
+        simulate_scenario(sc200)                                                         # warm-up
+        run200, _ = best(lambda: simulate_scenario(sc200), max(1, args.repeat - 1))
         cli = float("nan")
         if not args.no_cli and os.path.exists(exe):
             with tempfile.TemporaryDirectory() as d:
@@ -75,7 +84,7 @@ def main(argv=None) -> int:
                 cli = time.perf_counter() - t0
         us = 1e6 * wall / max(res.n_rhs, 1)
         print(f"{name:38s} {sc.duration:6.0f} {path:>13s} {us:7.2f} {sc.duration / wall:9.0f} {run_wall:7.3f} "
-              f"{cli:6.2f}", flush=True)
+              f"{run200:6.3f} {cli:6.2f}", flush=True)
     return 0
 
 

@@ -944,10 +944,12 @@ class FusedLoop:
             z = np.ascontiguousarray(z, dtype=np.float64)
             p = np.ascontiguousarray(p, dtype=np.float64)
             sig, g, dx = np.empty_like(self._s), np.empty_like(self._g), np.empty(x.size)
-            with np.errstate(all="ignore"):
-                self.module.rhs(float(t), x, z, p, self._ext, sig, g, dx)     # fills the signals too
+            with np.errstate(all="ignore"):    # the signals as logged (torques, not commanded accelerations)
+                self.module.signals(float(t), x, z, p, self._ext, sig, g)
             bad = [name for name, (o, n) in sorted(self.layout.signals.items(), key=lambda kv: kv[1][0])
                    if not np.all(np.isfinite(sig[o:o + n]))]
+            with np.errstate(all="ignore"):
+                self.module.rhs(float(t), x, z, p, self._ext, sig, g, dx)
             names = self.loop.state_names
             if bad:
                 return f"; at the last accepted state the signal {', '.join(bad[:3])} is not finite"

@@ -21,7 +21,7 @@ __all__ = ["VHCCompensators", "VHCGait", "BodyShapeController", "wrap_angle", "w
 
 
 # ============================================================================ angle wrap
-@njit
+@njit(inline="always")
 def wrap_angle_k(a):  # pragma: no cover - compiled
     """``a`` (rad) wrapped to (−π, π]: ``a − 2π ⌈(a − π)/(2π)⌉`` outside that interval.
 

@@ -166,7 +166,7 @@ def plant_header(model: "AbstractRobotModel") -> list[float]:
     return [float(kind), float(model.n), float(model.current[0]), float(model.current[1])]
 
 
-@njit
+@njit(inline="always")
 def plant_orientation(kind, n, xp):  # pragma: no cover - compiled
     """θ̄ (2.3) of the complex model, θ (Def. 6) of the control-oriented one, rad."""
     if kind == KIND_COMPLEX:
@@ -177,19 +177,19 @@ def plant_orientation(kind, n, xp):  # pragma: no cover - compiled
     return xp[n - 1]
 
 
-@njit
+@njit(inline="always")
 def plant_heading(kind, n, xp):  # pragma: no cover - compiled
     """θ_N (Def. 4), rad (θ for the control-oriented model)."""
     return xp[n - 1]
 
 
-@njit
+@njit(inline="always")
 def plant_heading_rate(kind, n, xp):  # pragma: no cover - compiled
     """θ̇_N, rad/s."""
     return xp[2 * n + 1]
 
 
-@njit
+@njit(inline="always")
 def plant_position(kind, n, xp):  # pragma: no cover - compiled
     """CM position ``(p_x, p_y)``, m."""
     return xp[n], xp[n + 1]
@@ -209,7 +209,7 @@ def plant_velocity(kind, n, xp):  # pragma: no cover - compiled
     return vt * c - vn * s, vt * s + vn * c
 
 
-@njit
+@njit(inline="always")
 def plant_joint(kind, n, xp, i):  # pragma: no cover - compiled
     """Joint ``i`` (0-based) coordinate and rate ``(φ_i, φ̇_i)``: (2.1) ``θ_{i+1} − θ_i`` for the
     complex model (rad), the prismatic coordinate for the control-oriented one (m)."""

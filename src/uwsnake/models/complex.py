@@ -39,7 +39,7 @@ CANCELLATION_MAX = 1e6
 
 
 # ============================================================================ kernels
-@njit
+@njit(inline="always")
 def chain_solve2(a, b, m):  # pragma: no cover - compiled
     """Solve ``(D Dᵀ) w = q`` in place for two right-hand sides ``a``, ``b`` (length ``m = N − 1``).
 
@@ -409,7 +409,7 @@ def complex_outputs(t, x, z, u, p, y):  # pragma: no cover - compiled
         y[i] = x[i]
 
 
-@njit
+@njit(inline="always")
 def chain_inertia_apply(s, c, kappa, J, v, out, a, b, n):  # pragma: no cover - compiled
     """``out = M_θ v`` in O(N), without forming M_θ (no added mass; the forms of
     :func:`chain_inertia_solve`): ``M_θ v = J (v + κ⁻¹ Uᵀ diag(W, W) U v)`` with ``W = (D Dᵀ)⁻¹``
@@ -428,7 +428,7 @@ def chain_inertia_apply(s, c, kappa, J, v, out, a, b, n):  # pragma: no cover - 
         out[i] = J * v[i] + ml2 * (s[i] * ya + c[i] * yb)
 
 
-@njit
+@njit(inline="always")
 def complex_terms_dense(p):  # pragma: no cover - compiled (callable from Python too)
     """Whether the complex model with parameters ``p`` needs the dense M of (2.18a): with added mass
     (M is then the Schur complement of :func:`complex_dynamics_terms`) or while ``N²/κ`` exceeds
@@ -476,7 +476,7 @@ def complex_terms(t, a, p, out):  # pragma: no cover - compiled
     out[3 * n + 1] = sum_fy / p[13]
 
 
-@njit
+@njit(inline="always")
 def complex_terms_force(T, p):  # pragma: no cover - compiled
     """The torque-free right-hand side F of ``M θ̈ = F − Dᵀu`` in the shared term ``T`` of
     :func:`complex_terms` (either form) of the complex model with parameters ``p``."""
@@ -485,7 +485,7 @@ def complex_terms_force(T, p):  # pragma: no cover - compiled
     return T[o:o + n]
 
 
-@njit
+@njit(inline="always")
 def complex_terms_mass_apply(T, p, v, out, a, b):  # pragma: no cover - compiled
     """``out = M v`` from the shared term ``T`` of :func:`complex_terms`: the stored M (dense form,
     summed column by column) or :func:`chain_inertia_apply` on its sin θ, cos θ (O(N) form, M never
@@ -552,7 +552,7 @@ def complex_commanded_acceleration(T, p, ubar, thdd, me, scratch):  # pragma: no
         thdd[i] += alpha
 
 
-@njit
+@njit(inline="always")
 def _complex_state_derivative(x, T, p, thdd, dx):  # pragma: no cover - compiled
     """``dx`` of the complex model from its state, the shared term and ``θ̈``: the rates, θ̈ and
     ``p̈ = r − G θ̈`` (``G = 0`` without added mass)."""

@@ -30,7 +30,7 @@ CO_P_CURRENT = PLANT_HEADER + 6
 _P_SCALARS = CO_P_CURRENT + CURRENT_SIZE
 
 
-@njit
+@njit(inline="always")
 def relative_velocity_k(theta, v_t, v_n, vcx, vcy):  # pragma: no cover - compiled
     """``(v_t,rel, v_n,rel) = (v_t, v_n) − R_θᵀ v_c`` (2.20), m/s."""
     c = math.cos(theta)

@@ -40,7 +40,7 @@ class FluidModel:
     added_mass: bool = False
 
 
-@njit
+@njit(inline="always")
 def link_drag(s, c, vx, vy, c_t, c_n, linear, quadratic):  # pragma: no cover - compiled
     """Drag force (2.13) on one link CM in the inertial frame, N.
 
@@ -61,7 +61,7 @@ def link_drag(s, c, vx, vy, c_t, c_n, linear, quadratic):  # pragma: no cover - 
     return c * ft - s * fn, s * ft + c * fn
 
 
-@njit
+@njit(inline="always")
 def link_fluid_torque(dtheta, c_theta_1, c_theta_2):  # pragma: no cover - compiled
     """Resistive fluid torque (2.16) on one link (or element-wise on an array), N m."""
     return -c_theta_1 * dtheta - c_theta_2 * dtheta * np.abs(dtheta)

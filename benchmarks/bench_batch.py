@@ -11,6 +11,14 @@ process after a warm-up:
   (compiled, one core), and, for the Chapter 2 loop, the process pool of ``--jobs`` workers
   that re-imports, rebuilds and simulates each robot (the pre-batch path of sweeps and studies).
 
+Same work on both sides: each ``batch`` and each ``serial`` measurement gets loops of its own,
+built (not fused) outside the timing, so both pay the fusing of fresh loops (``batch`` once per
+batch, ``serial`` once per robot, as a user's one-by-one runs do) and neither logs or computes
+metrics. A batch of a few robots takes milliseconds, so each size is timed over several rounds
+(batch and serial alternately, the median printed), after the process pool of that row: a
+single timing after the pool measured the caches the pool had cooled, and, before, the serial
+robots reused the loops the batch had just fused (docs/batch.md, "Fixed costs of a batch").
+
 Run:  python benchmarks/bench_batch.py [--sizes 1 10 100 1000] [--jobs 2] [--loops NAME ...]
 """
 
@@ -84,6 +92,8 @@ def main(argv=None) -> int:
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--loops", nargs="+", choices=list(DURATION), default=list(DURATION),
                     help="measure only these loops (default: all four)")
+    ap.add_argument("--rounds", type=int, default=0,
+                    help="timed rounds per size (default: about 50 robots' worth, 1 to 7; median printed)")
     args = ap.parse_args(argv)
     print(f"{os.cpu_count()} CPUs; robot-s per wall s (higher is better)")
     print(f"{'loop':41s} {'B':>5s} {'batch':>10s} {'serial':>10s} {'pool':>10s} {'batch/serial':>13s}")
@@ -94,20 +104,26 @@ def main(argv=None) -> int:
         for n in args.sizes:
             if name not in CHAPTER2 and n > 100:
                 continue
-            cells = loops(name, n)
             robot_s = n * DURATION[name]
-            t0 = time.perf_counter()
-            res = batch_run(cells)
-            tb = time.perf_counter() - t0
-            assert all(r.ok for r in res), [r.message for r in res if not r.ok][:1]
-            ts = float("nan")
-            if n <= 100:
-                t0 = time.perf_counter()
-                serial_run(cells)
-                ts = time.perf_counter() - t0
             tp = pool_run(name, n, args.jobs) if (name in CHAPTER2 and n <= 100) else float("nan")
-            print(f"{name:41s} {n:5d} {robot_s / tb:10.0f} {robot_s / ts:10.0f} {robot_s / tp:10.0f} "
-                  f"{ts / tb:13.2f}", flush=True)
+            batch_run(warm)                                # the caches the pool cooled, warm again for both
+            rounds = args.rounds or max(1, min(7, -(-50 // n)))
+            tb, ts = [], []
+            for _ in range(rounds):
+                cells = loops(name, n)
+                t0 = time.perf_counter()
+                res = batch_run(cells)
+                tb.append(time.perf_counter() - t0)
+                assert all(r.ok for r in res), [r.message for r in res if not r.ok][:1]
+                if n <= 100:
+                    cells = loops(name, n)
+                    t0 = time.perf_counter()
+                    serial_run(cells)
+                    ts.append(time.perf_counter() - t0)
+            tb_m = float(np.median(tb))
+            ts_m = float(np.median(ts)) if ts else float("nan")
+            print(f"{name:41s} {n:5d} {robot_s / tb_m:10.0f} {robot_s / ts_m:10.0f} {robot_s / tp:10.0f} "
+                  f"{ts_m / tb_m:13.2f}   ({rounds} rounds)", flush=True)
     return 0
 
 

@@ -8,8 +8,13 @@ models' loops:
 * ``in-process`` — :func:`uwsnake.analysis.gait_map.run_gait_map` (batch, prediction, CSV, NetCDF,
   figure), a fresh chunk store each time;
 * ``command``    — the same as a ``uwsnake --quiet gait-map ... --fresh`` process, start-up included;
-* ``one by one`` — the first ``--serial`` cells one after another (compiled, one core), scaled:
-  what the map costs without the batch.
+* ``one by one`` — what the map costs without the batch: ``--serial`` cells spread evenly over the
+  whole grid (both models), each built and run one after another as a single run is
+  (:func:`uwsnake.runner.simulate_scenario`: scenario, loop, compiled simulation on one core, the
+  logging and metrics the map reads), scaled to the map, plus the map's other work (prediction,
+  CSV, NetCDF, figure: ``run_gait_map`` without ``--simulate``), timed here. (Before, it timed the
+  simulation alone of the first cells of the first row: no scenario building, no metrics, no
+  outputs, which the batch pays: docs/batch.md, "Fixed costs of a batch".)
 
 Run:  python benchmarks/bench_gait_map.py [--n 20] [--scenario showcase] [--duration 60]
 """
@@ -26,6 +31,7 @@ from pathlib import Path
 
 from uwsnake.analysis.gait_map import _scenario_for, parse_axis, run_gait_map
 from uwsnake.progress import set_quiet
+from uwsnake.runner import simulate_scenario
 from uwsnake.scenarios import RunScenario, build_loop, load_scenario_data
 from uwsnake.sim import simulate
 
@@ -35,7 +41,7 @@ def main(argv=None) -> int:
     ap.add_argument("--n", type=int, default=20)
     ap.add_argument("--scenario", default="showcase")
     ap.add_argument("--duration", type=float, default=None, help="override the scenario's duration (s)")
-    ap.add_argument("--serial", type=int, default=10, help="cells timed one by one for the comparison")
+    ap.add_argument("--serial", type=int, default=40, help="cells timed one by one for the comparison")
     args = ap.parse_args(argv)
     set_quiet(True)
     sets = [f"duration={args.duration}"] if args.duration else []
@@ -56,20 +62,30 @@ def main(argv=None) -> int:
         t0 = time.perf_counter()
         rc = subprocess.run(cmd, capture_output=True, text=True).returncode
         t_cli = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        run_gait_map(data, name, x, y, Path(tmp) / "rest", simulate=False)
+        t_rest = time.perf_counter() - t0
     base = RunScenario.from_dict(data, name=name)
-    cells = [_scenario_for(data, base, {x.name: xv, y.name: y.values[0]}, m)
-             for m in ("control_oriented", "complex") for xv in x.values[:max(1, args.serial // 2)]]
+    points = [(m, xv, yv) for m in ("control_oriented", "complex") for yv in y.values for xv in x.values]
+    sample = points[::max(1, len(points) // max(1, args.serial))]
+    t0 = time.perf_counter()
+    for m, xv, yv in sample:
+        simulate_scenario(_scenario_for(data, base, {x.name: xv, y.name: yv}, m), block_outputs=False)
+    t_one = (time.perf_counter() - t0) / len(sample) * len(points) + t_rest
+    cells = [_scenario_for(data, base, {x.name: xv, y.name: yv}, m) for m, xv, yv in sample]
     t0 = time.perf_counter()
     for sc in cells:
         simulate(build_loop(sc), sc.duration, output_step=sc.output_step, solver=sc.solver)
-    t_one = (time.perf_counter() - t0) / len(cells) * 2 * args.n * args.n
+    t_sim = (time.perf_counter() - t0) / len(cells) * len(points)
     print(f"{os.cpu_count()} CPUs; {args.scenario}, {args.n} x {args.n} gait map with simulation, both models: "
           f"{2 * args.n * args.n} robots x {duration:g} s = {robot_s:g} robot-s (target <= 15 s)")
     print(f"{'path':12s} {'wall s':>9s} {'robot-s/s':>11s}")
     print(f"{'in-process':12s} {t_in:9.2f} {robot_s / t_in:11.0f}   (status {status})")
     print(f"{'command':12s} {t_cli:9.2f} {robot_s / t_cli:11.0f}   (exit {rc}; start-up included)")
-    print(f"{'one by one':12s} {t_one:9.2f} {robot_s / t_one:11.0f}   (from {len(cells)} cells; "
+    print(f"{'one by one':12s} {t_one:9.2f} {robot_s / t_one:11.0f}   (from {len(sample)} cells; "
           f"batch speed-up {t_one / t_in:.2f}x)")
+    print(f"{'(simulation':12s} {t_sim:9.2f} {robot_s / t_sim:11.0f}   alone, one core, the same cells: no scenario, "
+          f"metrics or outputs; {t_sim / t_in:.2f}x)")
     return 0
 
 

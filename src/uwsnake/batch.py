@@ -150,84 +150,68 @@ def run_cells(scenarios: Sequence[RunScenario], *, block_outputs: bool = True, w
     """Simulate validated scenarios in compiled code, all cores busy; one outcome per scenario.
 
     Cells of the same compiled structure share one compiled module; every robot of every group is
-    one task of a single pool of ``workers`` threads (default one per CPU), so no core idles while
-    another group finishes, and each thread also logs its robot's signals and metrics. Cells
-    without a compiled loop run one by one in the calling thread meanwhile. ``on_done(k)`` after
-    each finished cell (for progress)."""
+    one task of a single set of ``workers`` threads (default one per CPU), so no core idles while
+    another group finishes, and each thread also logs its robot's signals and computes its
+    metrics. Each compiled robot is one direct call of its integrator in that thread
+    (:meth:`~uwsnake.sim.fuse.FusedLoop.run_robot`), watched by the calling thread
+    (:func:`~uwsnake.sim.fuse.run_watched_batch`: Ctrl-C, wall time, pace); cells without a
+    compiled loop (the SciPy path) are tasks of the same threads, started first.
+    ``on_done(1)`` after each finished cell (for progress, from the thread that finished it)."""
     import os
-    from concurrent.futures import ThreadPoolExecutor, as_completed
 
+    from .sim.fuse import run_watched_batch
     from .sim.guards import STOP_ALL
     STOP_ALL.clear()                    # left set only by a second Ctrl-C that ended an earlier batch
     loops = [build_loop(sc) for sc in scenarios]
-    compiled: list[tuple[int, Callable[[], Any]]] = []
-    single: list[int] = []
+    n_cells = len(scenarios)
+    fused: list[Any] = [None] * n_cells
     modules: dict[str, Any] = {}
     for i, (sc, loop) in enumerate(zip(scenarios, loops)):
-        if unfusable_reason(loop) is not None or sc.solver.method not in COMPILED_METHODS:
-            single.append(i)
-            continue
-        compiled.append((i, _robot_task(sc, _fused(loop, modules))))
-    outcomes: list[RunOutcome | None] = [None] * len(scenarios)
+        if unfusable_reason(loop) is None and sc.solver.method in COMPILED_METHODS:
+            fused[i] = _fused(loop, modules)
+    order = [i for i in range(n_cells) if fused[i] is None] + [i for i in range(n_cells) if fused[i] is not None]
+    outcomes: list[RunOutcome | None] = [None] * n_cells
+    # rows in run order: [stop request, run began] (sim/guards.py), [filled, t, evaluations, status],
+    # and each compiled robot's evaluation budget (set before it starts)
+    ctl = np.zeros((n_cells, 2))
+    info = np.zeros((n_cells, 4))
+    budget = np.full(n_cells, np.inf)
 
-    def work(i: int, task: Callable[[], Any]) -> tuple[int, RunOutcome]:
+    def work(k: int) -> None:
+        i = order[k]
+        sc, loop, f = scenarios[i], loops[i], fused[i]
+        if ctl[k, 0] != 0.0 or STOP_ALL.is_set():           # interrupted: no robot starts any more
+            return
         t0 = time.perf_counter()
-        res = task()
+        if f is None:
+            res = simulate(loop, sc.duration, output_step=sc.output_step, solver=sc.solver)
+        else:
+            plan = f.batch_plan(sc.duration, output_step=sc.output_step, solver=sc.solver)
+            budget[k] = plan.max_rhs
+            res = f.run_robot(plan, f.params, loop.initial_state(), np.asarray(loop.initial_discrete_state(),
+                                                                               dtype=float).reshape(-1),
+                              ctl[k], info[k])
         wall = time.perf_counter() - t0
-        return i, finish_run(scenarios[i], loops[i], res, wall=wall, block_outputs=block_outputs)
-
-    def single_tasks():
-        for i in single:
-            sc = scenarios[i]
-            yield i, (lambda sc=sc, loop=loops[i]: simulate(loop, sc.duration, output_step=sc.output_step,
-                                                             solver=sc.solver))
-
-    n = max(1, min(len(compiled), workers or os.cpu_count() or 1))
-
-    def record(i: int, outcome: RunOutcome) -> None:
-        if outcome.result.status == "interrupted":          # Ctrl-C reached this robot's integrator
-            raise KeyboardInterrupt
-        outcomes[i] = outcome
+        if res.status == "interrupted":
+            return
+        outcomes[i] = finish_run(sc, loop, res, wall=wall, block_outputs=block_outputs)
         if on_done is not None:
             on_done(1)
 
     def finished() -> dict[int, RunOutcome]:
         return {i: o for i, o in enumerate(outcomes) if o is not None}
 
-    if n == 1:
-        try:
-            for i, task in [*compiled, *single_tasks()]:
-                record(*work(i, task))
-        except KeyboardInterrupt:
-            raise BatchInterrupted(finished()) from None
-        return outcomes  # type: ignore[return-value]
-    pool = ThreadPoolExecutor(n)
-    futs = [pool.submit(work, i, task) for i, task in compiled]
+    n = max(1, min(n_cells, workers or os.cpu_count() or 1))
     try:
-        for i, task in single_tasks():
-            record(*work(i, task))
-        for fut in as_completed(futs):
-            record(*fut.result())
-    except KeyboardInterrupt:
-        # Ctrl-C: no robot starts any more, the robots in flight stop at their next step
-        # (guards.STOP_ALL), and every robot that had finished is handed on to be kept
-        STOP_ALL.set()
-        for f in futs:
-            f.cancel()
-        pool.shutdown(wait=True)       # a second Ctrl-C here leaves STOP_ALL set: the robots still stop
-        STOP_ALL.clear()
-        for f in futs:
-            if f.done() and not f.cancelled() and f.exception() is None:
-                i, o = f.result()
-                if o.result.status != "interrupted" and outcomes[i] is None:
-                    outcomes[i] = o
+        run_watched_batch(n_cells, work, ctl, info, workers=n, t_start=0.0,
+                          t_final=np.asarray([scenarios[i].duration for i in order], dtype=float), max_rhs=budget,
+                          max_wall_time=np.asarray([float(scenarios[i].solver.max_wall_time) for i in order]),
+                          on_interrupt=STOP_ALL.set)
+    except KeyboardInterrupt:           # a second Ctrl-C: STOP_ALL stays set, the robots in flight still stop
         raise BatchInterrupted(finished()) from None
-    except BaseException:
-        for f in futs:
-            f.cancel()
-        pool.shutdown(wait=True)
-        raise
-    pool.shutdown(wait=True)
+    if STOP_ALL.is_set() or any(o is None for o in outcomes):
+        STOP_ALL.clear()
+        raise BatchInterrupted(finished())
     return outcomes  # type: ignore[return-value]
 
 
@@ -253,16 +237,6 @@ def _fused(loop, modules: dict[str, Any]):
     f._ext, f._s, f._g = np.zeros(1), np.empty_like(proto._s), np.empty_like(proto._g)
     loop.__dict__["_fused"] = f
     return f
-
-
-def _robot_task(sc: RunScenario, f) -> Callable[[], Any]:
-    """The compiled simulation of one robot (its own scratch buffers: robots run concurrently)."""
-    loop = f.loop
-    P = f.params[None, :]
-    X0 = np.asarray(loop.initial_state(), dtype=float)[None, :]
-    Z0 = np.asarray(loop.initial_discrete_state(), dtype=float).reshape(1, -1)
-    return lambda: f.simulate_batch(P, X0, Z0, sc.duration, output_step=sc.output_step, solver=sc.solver,
-                                    workers=1)[0]
 
 
 def _coordinate(values: list[Any]):

@@ -12,6 +12,7 @@ k_δ (2.64) is positive for the usual forward gaits and the robot swims forwards
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from typing import Sequence
@@ -174,7 +175,14 @@ def optimal_phase_shift(profile: Sequence[float]) -> tuple[float, float]:
 
     A grid of 721 points brackets the global maximum, which a bounded scalar search refines.
     (k_δ is 2π-periodic and odd in δ, so (0, π) holds every forward-swimming maximum.)
+    Kept per profile (it depends on nothing else): every cell of a gait map or sweep asks it
+    again when its scenario is read (the current plausibility check), ~1 ms each time.
     """
+    return _optimal_phase_shift(tuple(float(v) for v in np.ravel(np.asarray(profile, dtype=float))))
+
+
+@functools.lru_cache(maxsize=256)
+def _optimal_phase_shift(profile: tuple[float, ...]) -> tuple[float, float]:
     grid = np.linspace(1e-4, math.pi - 1e-4, 721)
     vals = k_delta(profile, grid)
     i = int(np.argmax(vals))

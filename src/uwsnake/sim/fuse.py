@@ -49,7 +49,8 @@ from .kernel import (KernelBlock, NUMBA_AVAILABLE, compile_source, function_refe
                      shape_size)
 
 __all__ = ["fuse", "unfusable_reason", "FusedLoop", "Layout", "diagram_source", "parameter_vector", "INTEGRATOR_ARGS",
-           "INTEGRATOR_FUNCTIONS", "integrator_args", "integrator_call_source", "solver_settings"]
+           "INTEGRATOR_FUNCTIONS", "integrator_args", "integrator_call_source", "solver_settings", "BatchPlan",
+           "run_watched_batch"]
 
 #: The positional arguments of a fused module's compiled integrators (``integrate``,
 #: ``integrate_bdf``, ...), in order. :func:`integrator_args` and :func:`integrator_call_source`
@@ -905,112 +906,203 @@ class FusedLoop:
             pass
         return ""
 
+    def batch_plan(self, t_final: float, *, t_start: float = 0.0, output_step: float = 0.01, solver=None) -> "BatchPlan":
+        """What every robot of this structure shares for one horizon, output grid and solver:
+        the output grid, the segments, the guards and the evaluation budget (built once per batch,
+        not once per robot; the same as :meth:`simulate` builds for one run)."""
+        from .simulate import SolverOptions, output_grid
+        solver = SolverOptions() if solver is None else solver
+        method = self._method(solver)
+        seg_t, seg_due, due_table = self.segments(t_start, t_final)
+        guards = loop_guards(self.loop, solver.divergence_speed)
+        n_states = len(self.loop.state_names)
+        return BatchPlan(solver=solver, method=method, integrate=getattr(self.module, INTEGRATOR_FUNCTIONS[method]),
+                         t_start=float(t_start), t_final=float(t_final), t_grid=output_grid(t_start, t_final, output_step),
+                         seg_t=seg_t, seg_due=seg_due, due_table=due_table, guards=guards, garr=guard_array(guards),
+                         max_rhs=evaluation_budget(solver, duration=t_final - t_start, n_segments=len(seg_t) - 1,
+                                                   n_states=n_states),
+                         settings=solver_settings(solver))
+
+    def run_robot(self, plan: "BatchPlan", p, x0, z0, ctl, info):
+        """One robot of a batch in the calling thread: the compiled integration of ``plan`` with
+        parameter vector ``p`` from ``(x0, z0)``, polling ``ctl`` (``[stop request, run began]``,
+        written by a watching thread) and writing its progress into ``info`` (``[filled, t,
+        evaluations, status]``). Returns its :class:`~uwsnake.sim.simulate.Result` (the same as
+        :meth:`simulate` gives for the same inputs; a failure is the Result's status)."""
+        from .simulate import Result, _bad
+        names = self.loop.state_names
+        t_grid = plan.t_grid
+        x = np.array(x0, dtype=np.float64)
+        z = np.array(z0, dtype=np.float64)
+        X = np.empty((len(t_grid), x.size))
+        Z = np.empty((len(t_grid), z.size))
+        X[0] = x
+        Z[0] = z
+        if not np.all(np.isfinite(x)):
+            return Result(t=t_grid[:1].copy(), states=X[:1].copy(), state_names=names, status="failed",
+                          message=f"initial state {_bad(names, x)} is not finite", n_rhs=0,
+                          discrete=Z[:1].copy(), discrete_names=self.loop.discrete_state_names)
+        y_last = np.zeros(x.size)
+        error = ""
+        try:
+            code = plan.integrate(*integrator_args(x0=x, z=z, p=p, ext=self._ext, seg_t=plan.seg_t,
+                                                   seg_due=plan.seg_due, due_table=plan.due_table, t_grid=t_grid,
+                                                   X=X, Z=Z, max_rhs=plan.max_rhs, info=info, y_last=y_last,
+                                                   ctl=ctl, guard=plan.garr, **plan.settings))
+        except Exception as exc:               # a kernel raised (an input outside its domain)
+            code, error = -1, f"{type(exc).__name__}: {exc}"
+        if code == 5 and ctl[0] == STOP_PACE:
+            error = pace_message(plan.solver, float(info[1]), int(info[2]), plan.max_rhs, plan.t_start, plan.t_final)
+        return self._result(code, info, y_last, error, t_grid, X, Z, plan.method, plan.solver, stop=ctl[0],
+                            guards=plan.guards, max_rhs=plan.max_rhs, params=p)
+
     def simulate_batch(self, params, x0, z0, t_final: float, *, t_start: float = 0.0, output_step: float = 0.01,
-                       solver=None, workers: int | None = None) -> list:
+                       solver=None, workers: int | None = None, on_result=None) -> list:
         """Simulate B robots of this structure, each in compiled code, on all cores.
 
         ``params`` (B, len(self.params)), ``x0`` (B, n_states), ``z0`` (B, n_discrete): each robot's
         parameter vector (the ``params`` of the fused form of a loop of the same structure) and
         initial states. The compiled integrators release the GIL (``nogil``), so ``workers``
-        threads (default: one per CPU) each run whole robots in compiled code; every robot has its
-        own adaptive steps. A robot whose run fails is marked failed with its message and time; the
-        others are unaffected. Returns one :class:`~uwsnake.sim.simulate.Result` per robot.
+        threads (default: one per CPU, at most B) each run whole robots in compiled code; every
+        robot has its own adaptive steps. A robot whose run fails is marked failed with its message
+        and time; the others are unaffected. Returns one :class:`~uwsnake.sim.simulate.Result` per
+        robot. ``on_result(r, result)``, if given, is called in the worker thread as soon as robot
+        ``r`` has finished (e.g. to log it while the other threads integrate).
 
-        What the robots share (output grid, segments, guards, evaluation budget) is prepared once;
-        each robot is then one direct call of the compiled integrator, taken by the next free
-        thread (robots with more steps do not hold up a thread's share). This thread watches them
-        meanwhile: a Ctrl-C stops every robot (status ``"interrupted"``), ``solver.max_wall_time``
-        each robot on its own compiled run time, as :meth:`simulate` does for one.
+        What the robots share (output grid, segments, guards, evaluation budget) is prepared once
+        (:meth:`batch_plan`); each robot is then one direct call of the compiled integrator
+        (:meth:`run_robot`), taken by the next free thread (robots with more steps do not hold up a
+        thread's share). This thread watches them meanwhile (:func:`run_watched_batch`): a Ctrl-C
+        stops every robot (status ``"interrupted"``; a second one is raised at once),
+        ``solver.max_wall_time`` and the pace check stop each robot on its own compiled run time,
+        as :meth:`simulate` does for one.
         """
         import os
-        import threading
-        import time
-        from concurrent.futures import ThreadPoolExecutor
-        from .simulate import Result, SolverOptions, _bad, output_grid
-        from .guards import STOP_WALL_TIME
         P = np.ascontiguousarray(params, dtype=np.float64)
         X0 = np.ascontiguousarray(x0, dtype=np.float64)
         Z0 = np.ascontiguousarray(z0, dtype=np.float64).reshape(len(X0), -1)
         B = len(X0)
         if P.shape != (B, self.params.size):
             raise ValueError(f"params has shape {P.shape}: must be ({B}, {self.params.size})")
-        n = max(1, min(B, workers or os.cpu_count() or 1))
-        if n == 1:                             # one thread: each robot watched as a single run
-            def single(r: int):
-                sub = FusedLoop.__new__(FusedLoop)
-                sub.__dict__.update(self.__dict__)
-                sub.params = P[r]
-                return sub.simulate(t_final, t_start=t_start, output_step=output_step, solver=solver, x0=X0[r],
-                                    z0=Z0[r])
-            return [single(r) for r in range(B)]
-        solver = SolverOptions() if solver is None else solver
-        loop = self.loop
-        names = loop.state_names
-        method = self._method(solver)
-        integrate = getattr(self.module, INTEGRATOR_FUNCTIONS[method])
-        t_grid = output_grid(t_start, t_final, output_step)
-        n_out = len(t_grid)
-        seg_t, seg_due, due_table = self.segments(t_start, t_final)
-        guards = loop_guards(loop, solver.divergence_speed)
-        garr = guard_array(guards)
-        max_rhs = evaluation_budget(solver, duration=t_final - t_start, n_segments=len(seg_t) - 1,
-                                    n_states=X0.shape[1])
-        settings = solver_settings(solver)
+        plan = self.batch_plan(t_final, t_start=t_start, output_step=output_step, solver=solver)
         ctl = np.zeros((B, 2))                 # per robot: [stop request, run began]
-        done = np.zeros(B, dtype=bool)
-        n_done = [0]
-        lock = threading.Lock()
-        all_done = threading.Event()
+        info = np.zeros((B, 4))                # per robot: [filled, t reached, evaluations, status]
 
-        def one(r: int):
-            x = X0[r].copy()
-            z = Z0[r].copy()
-            X = np.empty((n_out, x.size))
-            Z = np.empty((n_out, z.size))
-            X[0] = x
-            Z[0] = z
-            try:
-                if not np.all(np.isfinite(x)):
-                    return Result(t=t_grid[:1].copy(), states=X[:1].copy(), state_names=names, status="failed",
-                                  message=f"initial state {_bad(names, x)} is not finite", n_rhs=0,
-                                  discrete=Z[:1].copy(), discrete_names=loop.discrete_state_names)
-                info = np.zeros(4)
-                y_last = np.zeros(x.size)
-                error = ""
-                try:
-                    code = integrate(*integrator_args(x0=x, z=z, p=P[r], ext=self._ext, seg_t=seg_t, seg_due=seg_due,
-                                                      due_table=due_table, t_grid=t_grid, X=X, Z=Z, max_rhs=max_rhs,
-                                                      info=info, y_last=y_last, ctl=ctl[r], guard=garr, **settings))
-                except Exception as exc:       # a kernel raised (an input outside its domain)
-                    code, error = -1, f"{type(exc).__name__}: {exc}"
-                return self._result(code, info, y_last, error, t_grid, X, Z, method, solver, stop=ctl[r, 0],
-                                    guards=guards, max_rhs=max_rhs, params=P[r])
-            finally:
-                done[r] = True
+        def work(r: int):
+            res = self.run_robot(plan, P[r], X0[r], Z0[r], ctl[r], info[r])
+            if on_result is not None:
+                on_result(r, res)
+            return res
+        n = max(1, min(B, workers or os.cpu_count() or 1))
+        return run_watched_batch(B, work, ctl, info, workers=n, t_start=plan.t_start, t_final=plan.t_final,
+                                 max_rhs=plan.max_rhs, max_wall_time=float(plan.solver.max_wall_time))
+
+
+@dataclass
+class BatchPlan:
+    """What the robots of one batch share (:meth:`FusedLoop.batch_plan`)."""
+
+    solver: Any
+    method: str
+    integrate: Any
+    t_start: float
+    t_final: float
+    t_grid: np.ndarray
+    seg_t: np.ndarray
+    seg_due: np.ndarray
+    due_table: np.ndarray
+    guards: list
+    garr: np.ndarray
+    max_rhs: int
+    settings: dict
+
+
+def run_watched_batch(count: int, work, ctl, info, *, workers: int, t_start, t_final, max_rhs,
+                      max_wall_time, on_interrupt=None) -> list:
+    """``[work(r) for r in range(count)]`` on ``workers`` threads, while this thread watches.
+
+    ``work(r)`` runs robot r in compiled code polling ``ctl[r]`` (``[stop request, run began]``)
+    and writing ``info[r]`` (``[filled, t, evaluations, status]``), as :func:`~uwsnake.sim.guards.run_watched`
+    does for one run. ``t_start``, ``t_final``, ``max_rhs`` and ``max_wall_time`` are scalars or
+    per-robot arrays. Every 50 ms at most this thread: on a Ctrl-C (or ``guards.STOP_ALL``) sets
+    every robot's stop request to ``STOP_INTERRUPT`` (a second Ctrl-C is raised at once); stops
+    a robot whose compiled run time exceeds its ``max_wall_time`` (``STOP_WALL_TIME``) or that is
+    on a pace to exceed its evaluation budget (``STOP_PACE``, :func:`~uwsnake.sim.guards.pace_exceeded`);
+    ``on_interrupt()`` after each Ctrl-C. ``max_rhs`` may be an array filled in by ``work`` before
+    robot r's compiled run begins (it is read, not copied). The robots are taken in order by the
+    next free thread; an exception of ``work`` is raised here once every thread has stopped. One
+    robot costs one thread start, as a single run (:meth:`FusedLoop.simulate`) does."""
+    import threading
+    import time
+    from .guards import PACE_MARGIN, PACE_MIN_FRACTION, STOP_ALL, STOP_WALL_TIME
+    results: list = [None] * count
+    errors: list = []
+    lock = threading.Lock()
+    order = iter(range(count))
+    finished = np.zeros(count, dtype=bool)
+    left = [max(1, min(workers, count))]
+    all_done = threading.Event()
+
+    def worker():
+        try:
+            while True:
                 with lock:
-                    n_done[0] += 1
-                    if n_done[0] == B:
-                        all_done.set()
-
-        max_wall = float(solver.max_wall_time)
-        began = np.full(B, np.nan)
-        with ThreadPoolExecutor(n) as pool:
-            futs = [pool.submit(one, r) for r in range(B)]
-            # The watcher waits on one event, not on the futures: concurrent.futures.wait installs a
-            # waiter on every pending future per call, O(B) under the GIL per finished robot, which
-            # made B = 1000 robots ~15 % slower per robot than B = 100 (docs/kernels.md, "Batches").
-            while not all_done.is_set():
+                    r = next(order, None)
+                if r is None or errors:
+                    return
                 try:
-                    all_done.wait(0.05)
-                except KeyboardInterrupt:      # Ctrl-C: every robot returns what it computed
-                    ctl[:, 0] = STOP_INTERRUPT
-                    continue
-                if math.isfinite(max_wall):
-                    now = time.perf_counter()
-                    began[np.isnan(began) & (ctl[:, 1] != 0.0)] = now
-                    over = ~done & (now - began > max_wall) & (ctl[:, 0] == 0.0)
-                    ctl[over, 0] = STOP_WALL_TIME
-            return [f.result() for f in futs]
+                    results[r] = work(r)
+                except BaseException as exc:   # noqa: BLE001 - raised by the watching thread
+                    errors.append(exc)
+                    return
+                finally:
+                    finished[r] = True
+        finally:
+            with lock:
+                left[0] -= 1
+                if left[0] == 0:
+                    all_done.set()
+
+    if count == 0:
+        return results
+    for _ in range(left[0]):
+        threading.Thread(target=worker, name="uwsnake-batch", daemon=True).start()
+    t_start = np.broadcast_to(np.asarray(t_start, dtype=float), (count,))
+    span = np.broadcast_to(np.asarray(t_final, dtype=float), (count,)) - t_start
+    budget = np.broadcast_to(np.asarray(max_rhs, dtype=float), (count,))     # a view: may be filled later
+    max_wall = np.broadcast_to(np.asarray(max_wall_time, dtype=float), (count,))
+    walled = bool(np.any(np.isfinite(max_wall)))
+    began = np.full(count, np.nan)
+    interrupts = 0
+    while not all_done.is_set():
+        try:
+            all_done.wait(0.05)
+            if STOP_ALL.is_set():
+                ctl[ctl[:, 0] == 0.0, 0] = STOP_INTERRUPT
+            running = np.flatnonzero((ctl[:, 1] != 0.0) & ~finished & (ctl[:, 0] == 0.0))
+            if running.size == 0:
+                continue
+            # the pace check of guards.pace_exceeded, on every robot in flight at once
+            used = info[running, 2] / np.maximum(budget[running], 1.0)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                done = (info[running, 1] - t_start[running]) / span[running]
+            ctl[running[(used >= PACE_MIN_FRACTION) & (span[running] > 0) & (used > PACE_MARGIN * done)], 0] = STOP_PACE
+            if walled:
+                now = time.perf_counter()
+                fresh = running[np.isnan(began[running])]
+                began[fresh] = now
+                over = running[(now - began[running] > max_wall[running]) & (ctl[running, 0] == 0.0)]
+                ctl[over, 0] = STOP_WALL_TIME
+        except KeyboardInterrupt:              # Ctrl-C: every robot returns what it computed
+            interrupts += 1
+            ctl[ctl[:, 0] == 0.0, 0] = STOP_INTERRUPT
+            if on_interrupt is not None:
+                on_interrupt()
+            if interrupts > 1:                 # a second one: raised at once (the robots still stop)
+                raise
+    if errors:
+        raise errors[0]
+    return results
 
 
 def fuse(loop: ClosedLoop) -> FusedLoop:

@@ -86,6 +86,56 @@ def pool_run(name: str, n: int, jobs: int) -> float:
     return time.perf_counter() - t0
 
 
+def bare_run(f, sc, cells):
+    """The compiled integrator alone on each robot, everything it needs prepared beforehand: the
+    floor that batch and serial both stand on (what remains above it is their fixed cost)."""
+    from uwsnake.sim.fuse import INTEGRATOR_FUNCTIONS, integrator_args, solver_settings
+    from uwsnake.sim.guards import guard_array, loop_guards
+    from uwsnake.sim.simulate import output_grid
+    seg_t, seg_due, due_table = f.segments(0.0, sc.duration)
+    garr = guard_array(loop_guards(f.loop, sc.solver.divergence_speed))
+    t_grid = output_grid(0.0, sc.duration, sc.output_step)
+    integrate = getattr(f.module, INTEGRATOR_FUNCTIONS[sc.solver.method])
+    prepared = []
+    for _, l in cells:
+        x = np.array(l.initial_state(), dtype=float)
+        z = np.array(l.initial_discrete_state(), dtype=float)
+        prepared.append(integrator_args(
+            x0=x, z=z, p=parameter_vector(l), ext=np.zeros(1), seg_t=seg_t, seg_due=seg_due, due_table=due_table,
+            t_grid=t_grid, X=np.empty((len(t_grid), x.size)), Z=np.empty((len(t_grid), z.size)), max_rhs=10**9,
+            info=np.zeros(4), y_last=np.zeros(x.size), ctl=np.zeros(2), guard=garr, **solver_settings(sc.solver)))
+    t0 = time.perf_counter()
+    for args in prepared:
+        integrate(*args)
+    return time.perf_counter() - t0
+
+
+def overhead(names, rounds: int) -> None:
+    """The fixed cost of one call: B = 1 robot as a batch, as a serial run, and the bare compiled
+    integrator (median ms over ``rounds`` interleaved rounds, each on fresh loops)."""
+    print(f"\nfixed cost per call, B = 1 (median of {rounds} interleaved rounds, fresh loops each):")
+    print(f"{'loop':41s} {'bare ms':>8s} {'batch ms':>9s} {'serial ms':>10s} {'batch-bare':>11s} "
+          f"{'serial-bare':>12s} {'batch/serial':>13s}")
+    for name in names:
+        warm = loops(name, 2)
+        batch_run(warm)
+        serial_run(warm[:1])
+        f0 = fuse(warm[0][1])
+        tb, ts, t0s = [], [], []
+        for _ in range(rounds):
+            cells = loops(name, 1)
+            t0s.append(bare_run(f0, cells[0][0], cells))
+            t0 = time.perf_counter()
+            batch_run(cells)
+            tb.append(time.perf_counter() - t0)
+            cells = loops(name, 1)
+            t0 = time.perf_counter()
+            serial_run(cells)
+            ts.append(time.perf_counter() - t0)
+        b, s_, z = (1e3 * float(np.median(v)) for v in (tb, ts, t0s))
+        print(f"{name:41s} {z:8.3f} {b:9.3f} {s_:10.3f} {b - z:11.3f} {s_ - z:12.3f} {s_ / b:13.2f}", flush=True)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sizes", type=int, nargs="+", default=[1, 10, 100, 1000])
@@ -94,7 +144,12 @@ def main(argv=None) -> int:
                     help="measure only these loops (default: all four)")
     ap.add_argument("--rounds", type=int, default=0,
                     help="timed rounds per size (default: about 50 robots' worth, 1 to 7; median printed)")
+    ap.add_argument("--overhead", type=int, default=0, metavar="ROUNDS",
+                    help="only the fixed cost of one call (B = 1) against the bare integrator, over ROUNDS rounds")
     args = ap.parse_args(argv)
+    if args.overhead:
+        overhead(args.loops, args.overhead)
+        return 0
     print(f"{os.cpu_count()} CPUs; robot-s per wall s (higher is better)")
     print(f"{'loop':41s} {'B':>5s} {'batch':>10s} {'serial':>10s} {'pool':>10s} {'batch/serial':>13s}")
     for name in args.loops:

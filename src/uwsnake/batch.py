@@ -154,43 +154,48 @@ def run_cells(scenarios: Sequence[RunScenario], *, block_outputs: bool = True, w
     another group finishes, and each thread also logs its robot's signals and computes its
     metrics. Each compiled robot is one direct call of its integrator in that thread
     (:meth:`~uwsnake.sim.fuse.FusedLoop.run_robot`), watched by the calling thread
-    (:func:`~uwsnake.sim.fuse.run_watched_batch`: Ctrl-C, wall time, pace); cells without a
-    compiled loop (the SciPy path) are tasks of the same threads, started first.
+    (:func:`~uwsnake.sim.fuse.run_watched_batch`: Ctrl-C, wall time, pace); each thread also
+    builds and fuses its robot's loop. Cells without a compiled loop (the SciPy path) are tasks
+    of the same threads.
     ``on_done(1)`` after each finished cell (for progress, from the thread that finished it)."""
     import os
+    import threading
 
     from .sim.fuse import run_watched_batch
     from .sim.guards import STOP_ALL
     STOP_ALL.clear()                    # left set only by a second Ctrl-C that ended an earlier batch
-    loops = [build_loop(sc) for sc in scenarios]
     n_cells = len(scenarios)
-    fused: list[Any] = [None] * n_cells
     modules: dict[str, Any] = {}
-    for i, (sc, loop) in enumerate(zip(scenarios, loops)):
-        if unfusable_reason(loop) is None and sc.solver.method in COMPILED_METHODS:
-            fused[i] = _fused(loop, modules)
-    order = [i for i in range(n_cells) if fused[i] is None] + [i for i in range(n_cells) if fused[i] is not None]
+    build_lock = threading.Lock()
     outcomes: list[RunOutcome | None] = [None] * n_cells
-    # rows in run order: [stop request, run began] (sim/guards.py), [filled, t, evaluations, status],
+    # rows per cell: [stop request, run began] (sim/guards.py), [filled, t, evaluations, status],
     # and each compiled robot's evaluation budget (set before it starts)
     ctl = np.zeros((n_cells, 2))
     info = np.zeros((n_cells, 4))
     budget = np.full(n_cells, np.inf)
 
-    def work(k: int) -> None:
-        i = order[k]
-        sc, loop, f = scenarios[i], loops[i], fused[i]
-        if ctl[k, 0] != 0.0 or STOP_ALL.is_set():           # interrupted: no robot starts any more
+    def work(i: int) -> None:
+        # The loop is built and fused here, in the worker thread, so that this Python work of one
+        # robot overlaps the compiled integration of the others (in the calling thread, before the
+        # threads started, it left the cores idle at the start of every chunk). It holds the GIL
+        # anyway: the lock costs no overlap.
+        sc = scenarios[i]
+        if ctl[i, 0] != 0.0 or STOP_ALL.is_set():           # interrupted: no robot starts any more
             return
+        with build_lock:    # one thread at a time builds and fuses (kernel modules are compiled and cached once)
+            loop = build_loop(sc)
+            f = None
+            if unfusable_reason(loop) is None and sc.solver.method in COMPILED_METHODS:
+                f = _fused(loop, modules)
         t0 = time.perf_counter()
-        if f is None:
+        if f is None:                                       # the SciPy path (watches itself)
             res = simulate(loop, sc.duration, output_step=sc.output_step, solver=sc.solver)
         else:
             plan = f.batch_plan(sc.duration, output_step=sc.output_step, solver=sc.solver)
-            budget[k] = plan.max_rhs
+            budget[i] = plan.max_rhs
             res = f.run_robot(plan, f.params, loop.initial_state(), np.asarray(loop.initial_discrete_state(),
                                                                                dtype=float).reshape(-1),
-                              ctl[k], info[k])
+                              ctl[i], info[i])
         wall = time.perf_counter() - t0
         if res.status == "interrupted":
             return
@@ -204,8 +209,8 @@ def run_cells(scenarios: Sequence[RunScenario], *, block_outputs: bool = True, w
     n = max(1, min(n_cells, workers or os.cpu_count() or 1))
     try:
         run_watched_batch(n_cells, work, ctl, info, workers=n, t_start=0.0,
-                          t_final=np.asarray([scenarios[i].duration for i in order], dtype=float), max_rhs=budget,
-                          max_wall_time=np.asarray([float(scenarios[i].solver.max_wall_time) for i in order]),
+                          t_final=np.asarray([sc.duration for sc in scenarios], dtype=float), max_rhs=budget,
+                          max_wall_time=np.asarray([float(sc.solver.max_wall_time) for sc in scenarios]),
                           on_interrupt=STOP_ALL.set)
     except KeyboardInterrupt:           # a second Ctrl-C: STOP_ALL stays set, the robots in flight still stop
         raise BatchInterrupted(finished()) from None

@@ -47,3 +47,18 @@ def test_integrator_arguments_are_packed_in_one_order():
     del kw["guard"]
     with pytest.raises(TypeError, match="missing \\['guard'\\]"):
         integrator_args(**kw, stop=1)
+
+
+def test_one_thread_batch_equals_one_by_one_and_hands_each_robot_on_as_it_finishes():
+    cells = _cells([35.0, 55.0])
+    sc0, l0 = cells[0]
+    P = np.stack([fuse(l).params for _, l in cells])
+    X0 = np.stack([l.initial_state() for _, l in cells])
+    seen = []
+    res = fuse(l0).simulate_batch(P, X0, np.zeros((2, 0)), sc0.duration, output_step=sc0.output_step,
+                                  solver=sc0.solver, workers=1, on_result=lambda r, res: seen.append((r, res)))
+    assert [r for r, _ in seen] == [0, 1] and all(a is b for (_, a), b in zip(seen, res))
+    for r, (sc, loop) in enumerate(cells):
+        one = simulate(loop, sc.duration, output_step=sc.output_step, solver=sc.solver)
+        assert res[r].ok and res[r].n_rhs == one.n_rhs
+        np.testing.assert_array_equal(res[r].states, one.states)

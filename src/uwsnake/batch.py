@@ -207,11 +207,16 @@ def run_cells(scenarios: Sequence[RunScenario], *, block_outputs: bool = True, w
         return {i: o for i, o in enumerate(outcomes) if o is not None}
 
     n = max(1, min(n_cells, workers or os.cpu_count() or 1))
+    # The threads fill the cores: BLAS may not start threads of its own for the logging's small
+    # matrix products (OpenBLAS's, two per library, competed with the integrators and spun: a
+    # 20 x 20 gait map took 25-40 % more CPU time; the results are the same bits either way).
+    from threadpoolctl import threadpool_limits
     try:
-        run_watched_batch(n_cells, work, ctl, info, workers=n, t_start=0.0,
-                          t_final=np.asarray([sc.duration for sc in scenarios], dtype=float), max_rhs=budget,
-                          max_wall_time=np.asarray([float(sc.solver.max_wall_time) for sc in scenarios]),
-                          on_interrupt=STOP_ALL.set)
+        with threadpool_limits(limits=1, user_api="blas"):
+            run_watched_batch(n_cells, work, ctl, info, workers=n, t_start=0.0,
+                              t_final=np.asarray([sc.duration for sc in scenarios], dtype=float), max_rhs=budget,
+                              max_wall_time=np.asarray([float(sc.solver.max_wall_time) for sc in scenarios]),
+                              on_interrupt=STOP_ALL.set)
     except KeyboardInterrupt:           # a second Ctrl-C: STOP_ALL stays set, the robots in flight still stop
         raise BatchInterrupted(finished()) from None
     if STOP_ALL.is_set() or any(o is None for o in outcomes):

@@ -975,11 +975,11 @@ class FusedLoop:
         solver = SolverOptions() if solver is None else solver
         method = self._method(solver)
         seg_t, seg_due, due_table = self.segments(t_start, t_final)
-        guards = loop_guards(self.loop, solver.divergence_speed)
+        guards, garr = self._guards(solver.divergence_speed)
         n_states = len(self.loop.state_names)
         return BatchPlan(solver=solver, method=method, integrate=getattr(self.module, INTEGRATOR_FUNCTIONS[method]),
                          t_start=float(t_start), t_final=float(t_final), t_grid=output_grid(t_start, t_final, output_step),
-                         seg_t=seg_t, seg_due=seg_due, due_table=due_table, guards=guards, garr=guard_array(guards),
+                         seg_t=seg_t, seg_due=seg_due, due_table=due_table, guards=guards, garr=garr,
                          max_rhs=evaluation_budget(solver, duration=t_final - t_start, n_segments=len(seg_t) - 1,
                                                    n_states=n_states),
                          settings=solver_settings(solver))

@@ -8,24 +8,42 @@ import uwsnake.envs  # noqa: E402,F401
 from uwsnake.envs.vector import UWSnakeVectorEnv  # noqa: E402
 
 
-@pytest.mark.parametrize("env_id, n_act", [("uwsnake/Swim-v0", 9), ("uwsnake/PathFollowing-v0", 2)])
-def test_vector_equals_single_envs_and_autoresets(env_id, n_act):
+@pytest.mark.parametrize("env_id, n_act, opts", [
+    ("uwsnake/Swim-v0", 9, {"action": "offsets"}),    # the learning example's (its batched module compiled once)
+    ("uwsnake/PathFollowing-v0", 2, {"paths": ["line", "circle"]}),
+    # the batched rows of every path kind (the expression path evaluated for its robots together), the
+    # cascade's references and the observer's estimate; obstacles and their clearance
+    ("uwsnake/PathFollowing-v0", 2, {"paths": ["implicit", "circle", "line"], "action": "heading_speed",
+                                     "observe_current_estimate": True}),
+    ("uwsnake/ObstacleAvoidance-v0", 2, {"obstacle_distance": (0.9, 1.4), "obstacle_lateral": (-0.6, 0.6)}),
+])
+def test_vector_equals_single_envs_and_autoresets(env_id, n_act, opts):
     """Robot i of a vector env reset with seed s follows, bit for bit, a single env reset with
     seed s + i (same actions); after its last step it starts a new episode (NEXT_STEP autoreset)."""
     steps = 12
-    # Swim with the action of the learning example (its batched module is compiled once for both)
-    opts = {"paths": ["line", "circle"]} if "Path" in env_id else {"action": "offsets"}
     vec = gym.make_vec(env_id, num_envs=3, vectorization_mode="vector_entry_point", episode_steps=steps,
                        workers=2, **opts)
-    single = gym.make(env_id, episode_steps=steps, **opts).unwrapped
+    singles = [gym.make(env_id, episode_steps=steps, **opts).unwrapped for _ in range(3)]
     acts = np.random.default_rng(1).uniform(-1, 1, size=(steps + 2, 3, n_act)).astype(np.float32)
     ov, _ = vec.reset(seed=20)
-    o1, _ = single.reset(seed=21)
+    infos = [e.reset(seed=20 + i)[1] for i, e in enumerate(singles)]
+    single = singles[1]
+    o1 = single.reset(seed=21)[0]
     assert np.array_equal(ov[1], o1)
+    if "Path" in env_id and "implicit" in opts["paths"]:     # robots on different kinds of path
+        assert len({info["path"]["kind"] for info in infos}) > 1
+    done = np.zeros(3, dtype=bool)
     for k in range(steps):
         ov, rv, tv, trv, _ = vec.step(acts[k])
-        o1, r1, t1, tr1, _ = single.step(acts[k, 1])
-        assert np.array_equal(ov[1], o1) and rv[1] == r1 and tv[1] == t1 and trv[1] == tr1
+        for i, e in enumerate(singles):
+            if not done[i]:
+                o1, r1, t1, tr1, _ = e.step(acts[k, i])
+                assert np.array_equal(ov[i], o1) and rv[i] == r1 and tv[i] == t1 and trv[i] == tr1
+        done |= tv | trv
+    if "Obstacle" in env_id:                          # the clearance penalty was active (c < margin = 0.5 m)
+        assert 0 < ov[:, 10].min() < 0.5 and done.all()
+        vec.close()
+        return
     assert trv.all()                                  # every episode truncated at episode_steps
     ov, rv, tv, trv, _ = vec.step(acts[steps])        # the autoreset step
     assert np.all(rv == 0) and not tv.any() and not trv.any()

@@ -15,6 +15,7 @@ module's integrator for each, so the threads run in parallel without the GIL (as
 from __future__ import annotations
 
 import os
+from collections import deque
 from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
@@ -172,6 +173,31 @@ def batch_signals(X, Z, P, ext, T, idx, S):
 
 
 @njit(nogil=True)
+def cost_bounds(info, skip, fixed, fractions, bounds):
+    """Contiguous pieces of about the given cumulative cost fractions: robot r costs info[r, 2] + fixed
+    (its right-hand sides of the previous period), 0 if skip[r]; bounds[k] = the first robot whose
+    cumulative cost exceeds fractions[k - 1] of the total (bounds[0] = 0, bounds[-1] = B)."""
+    B = info.shape[0]
+    total = 0.0
+    for r in range(B):
+        if not skip[r]:
+            total += info[r, 2] + fixed
+    bounds[0] = 0
+    k = 0
+    acc = 0.0
+    for r in range(B):
+        if not skip[r]:
+            acc += info[r, 2] + fixed
+        while k < fractions.shape[0] and acc >= fractions[k] * total:
+            k += 1
+            bounds[k] = r + 1
+    while k < fractions.shape[0]:
+        k += 1
+        bounds[k] = B
+    bounds[fractions.shape[0] + 1] = B
+
+
+@njit(nogil=True)
 def batch_advance(lo, hi, X, Z, P, ext, T, dt, seg_due, due, Xo, Zo, rtol, atol, max_step, max_rhs, info, ylast,
                   codes, ctl, guard, skip):
     """Advance robots lo..hi-1 over [T[r], T[r] + dt]: rows of X updated in place, T[r] += dt, codes[r] the
@@ -200,10 +226,19 @@ class BatchStepper:
 
     The steppers' ``params``, ``x`` and ``z`` become rows of the batch arrays (views), so each
     environment writes its action and reads its state as it does alone.
+
+    With ``workers`` > 1 threads, :meth:`advance` cuts the robots into contiguous pieces of
+    predicted cost (each robot's right-hand-side count of its previous period, ``info[r, 2]``,
+    plus a fixed overhead; a robot flagged in :attr:`skip` costs nothing): large pieces at both
+    ends, finer towards the middle. The calling thread takes pieces from the front, the pool's
+    threads (one hand-off each) from the back, until none is left, so the threads meet near the
+    middle on an idle machine and a thread slowed by another process leaves its work to the
+    others. Each robot's integration depends only on its own row, so the split changes no
+    result, only the time (docs/envs.md, "Speed").
     """
 
-    #: chunks of robots per worker thread and period (see __init__)
-    CHUNKS_PER_WORKER = 4
+    #: the predicted cost of a robot-period beyond its right-hand sides (in right-hand sides)
+    FIXED_COST = 4.0
 
     def __init__(self, steppers, workers: int | None = None) -> None:
         first = steppers[0]
@@ -247,27 +282,46 @@ class BatchStepper:
         self._ctl = np.zeros(2)                                # one stop flag for the batch
         self._guard = first._guard                             # the first robot's ranges (wide: body lengths/s)
         self.workers = max(1, min(B, workers or os.cpu_count() or 1))
-        self._pool = ThreadPoolExecutor(self.workers) if self.workers > 1 else None
-        # a few chunks per thread, taken by whichever thread is free: robots whose period takes more
-        # steps (or a core another process holds) do not leave the other threads idle at the end
-        n_chunks = self.workers * (self.CHUNKS_PER_WORKER if self.workers > 1 else 1)
-        bounds = np.linspace(0, B, min(B, n_chunks) + 1).astype(int)
-        self._chunks = [(int(a), int(b)) for a, b in zip(bounds[:-1], bounds[1:]) if b > a]
+        self._pool = ThreadPoolExecutor(self.workers - 1) if self.workers > 1 else None
+        # cumulative-cost cuts: from each end, halves of what is left, PIECES_PER_END pieces per end
+        half = 0.5 * (1.0 - 0.5 ** np.arange(1, self.PIECES_PER_END))
+        self._fractions = np.concatenate([half, [0.5], 1.0 - half[::-1]])
+        self._bounds = np.zeros(len(self._fractions) + 2, dtype=np.int64)
 
-    def _run(self, chunk: tuple[int, int]) -> None:
-        lo, hi = chunk
+    #: pieces taken from each end of the batch per period (the finest is 2^-PIECES_PER_END of the cost)
+    PIECES_PER_END = 5
+
+    def _run(self, lo: int, hi: int) -> None:
         self.module.batch_advance(lo, hi, self.x, self.z, self.params, self._ext, self.t, self.dt, self._seg_due,
                                   self._due, self._Xo, self._Zo, *self._args, self._info, self._ylast, self.codes,
                                   self._ctl, self._guard, self.skip)
+
+    def pieces(self) -> list[tuple[int, int]]:
+        """This period's pieces ``(lo, hi)`` in order (see the class docstring)."""
+        self.module.cost_bounds(self._info, self.skip, self.FIXED_COST, self._fractions, self._bounds)
+        b = self._bounds.tolist()
+        return [(lo, hi) for lo, hi in zip(b[:-1], b[1:]) if hi > lo]
+
+    def _take(self, pieces, front: bool) -> None:
+        take = pieces.popleft if front else pieces.pop       # atomic under the GIL: a piece is run once
+        while True:
+            try:
+                lo, hi = take()
+            except IndexError:
+                return
+            self._run(lo, hi)
 
     def advance(self) -> np.ndarray:
         """Advance every robot one period from its own time (:attr:`t`, shared with the steppers) except those
         flagged in :attr:`skip`; returns the status codes (B,)."""
         if self._pool is None:
-            for c in self._chunks:
-                self._run(c)
-        else:
-            list(self._pool.map(self._run, self._chunks))
+            self._run(0, self.B)
+            return self.codes
+        pieces = deque(self.pieces())
+        futures = [self._pool.submit(self._take, pieces, False) for _ in range(self.workers - 1)]
+        self._take(pieces, True)
+        for f in futures:
+            f.result()
         return self.codes
 
     def signals(self, idx: np.ndarray, out: np.ndarray) -> np.ndarray:

@@ -59,6 +59,8 @@ from ..sim.blocks import ClosedLoop
 from .base import UWSnakeEnv, check_choice, check_number, check_range
 from .blocks import HeldCommand, values_slice
 from .core import EnvConfigError
+from .pathbatch import (PathRows, apply_heading_speed, apply_offset_frequency, clearance_rows, observe_rows,
+                        reward_rows)
 
 __all__ = ["PathFollowingEnv", "ObstacleAvoidanceEnv", "PATH_KINDS", "PATH_ACTIONS"]
 
@@ -122,6 +124,17 @@ class PathFollowingEnv(UWSnakeEnv):
         self._i_phi0 = st.state_index("compensators.phi0")
         self._i_phi0dot = st.state_index("compensators.phi0_dot")
         self._refs = values_slice(st.fused, "references") if o["action"] == "heading_speed" else None
+        # the signals of a measurement, in the columns of PathRows.S (pathbatch.S_*): position, θ̄, v_rel,
+        # θ̇_N, θ_N, [current estimate], [plant state]
+        cols = [self._pos, self._theta, self._vrel, self._rate, self._head]
+        if self._est is not None:
+            cols.append(self._est)
+        self._s_plant = sum(c.stop - c.start for c in cols)
+        if self.n_obstacle_obs:
+            cols.append(self._plant)
+        self.signal_columns = np.concatenate([np.arange(c.start, c.stop) for c in cols]).astype(np.int64)
+        self.rows = PathRows(1, len(self.signal_columns), self._max_obstacles())
+        self._r = 0
         n_obs = 8 + (2 if self._est is not None else 0) + self.n_obstacle_obs
         self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
         self.observation_space = gym.spaces.Box(-np.inf, np.inf, shape=(n_obs,), dtype=np.float64)
@@ -238,6 +251,9 @@ class PathFollowingEnv(UWSnakeEnv):
     def _draw_obstacles(self) -> list:
         return []
 
+    def _max_obstacles(self) -> int:
+        return 0
+
     # ------------------------------------------------------------------ path geometry
     def path_geometry(self, p) -> tuple[float, np.ndarray]:
         """Signed distance from the path (m) and the unit tangent (4.7) at ``p``."""
@@ -253,28 +269,91 @@ class PathFollowingEnv(UWSnakeEnv):
         return float(dist), np.array([f[1] / norm, -f[0] / norm])
 
     # ------------------------------------------------------------------ gymnasium API
-    def _measure(self):
-        s = self.stepper.evaluate_signals()
-        p = s[self._pos].copy()
-        dist, tangent = self.path_geometry(p)
-        return s, p, dist, tangent
+    # Observation, reward and action act on rows of a PathRows (pathbatch.py), one here, one per robot in
+    # a vector env (batch_step): the same compiled code, so the two agree bit for bit.
+    @property
+    def _measured(self):
+        """(signals, position p, distance e, tangent (4.7)) at the last control instant (copies)."""
+        rows, r = self.rows, self._r
+        return rows.S[r].copy(), rows.S[r, :2].copy(), float(rows.dist[r]), rows.tan[r].copy()
 
-    def _obs(self, s, p, dist, tangent) -> np.ndarray:
-        gam = math.atan2(tangent[1], tangent[0])
-        rel = s[self._theta][0] - gam
-        x = self.stepper.x
-        parts = [[dist, math.sin(rel), math.cos(rel)], s[self._vrel], s[self._rate], [x[self._i_phi0], x[self._i_ldot]]]
-        if self._est is not None:
-            th = s[self._head][0]
-            c, sn = math.cos(th), math.sin(th)
-            e = s[self._est]
-            parts.append([c * e[0] + sn * e[1], -sn * e[0] + c * e[1]])
-        parts.extend(self._obstacle_obs(s, p))
-        obs = np.concatenate(parts)
-        return np.where(np.isfinite(obs), obs, 0.0)
+    def _measure_rows(self, rows, lo: int, hi: int) -> None:
+        """Distance and tangent of rows lo..hi-1 at their measured positions."""
+        _rows_view(rows, slice(lo, hi)).geometry(rows.S[lo:hi, :2], rows.dist[lo:hi], rows.tan[lo:hi])
 
-    def _obstacle_obs(self, s, p) -> list:
-        return []
+    def _clearance_rows(self, rows, sl):
+        """Clearance and nearest obstacle of the rows ``sl`` (obstacle avoidance; here none)."""
+        n = len(range(*sl.indices(rows.B)))
+        return np.full(n, math.inf), np.full(n, -1, dtype=np.int64)
+
+    def _observe_rows(self, rows, X, out, sl, c=None, j=None) -> None:
+        if c is None:
+            c, j = self._clearance_rows(rows, sl)
+        observe_rows(rows.dist[sl], rows.tan[sl], rows.S[sl], X, self._i_phi0, self._i_ldot, self._est is not None,
+                     c, j, rows.obst[sl], out)
+
+    def _apply_rows(self, A, X, Pm, rows, sl) -> None:
+        """Write the actions ``A`` (B, 2) of the rows ``sl`` into their states X or parameters Pm."""
+        A = np.ascontiguousarray(A, dtype=np.float64)
+        o = self.opts
+        if self._refs is not None:
+            lo, hi = o["speed_range"]
+            apply_heading_speed(A, rows.tan[sl], Pm, self._refs.start, lo, hi)
+        else:
+            lo, hi = o["frequency_range_deg_s"]
+            apply_offset_frequency(A, X, self._i_phi0, self._i_phi0dot, self._i_ldot, o["max_offset"], lo, hi)
+
+    def _finish_rows(self, rows, X, P0, failed, steps, out, sl):
+        """After a period: rows ``sl`` measured anew (rows.S) except the failed ones; their rewards,
+        terminations, truncations and observations (into ``out``). Returns (reward, terminated,
+        truncated, progress, clearance)."""
+        S = rows.S[sl]
+        B = S.shape[0]
+        self._measure_rows(rows, sl.start or 0, (sl.start or 0) + B)
+        P1 = S[:, :2]
+        mid = 0.5 * (P0 + P1)
+        dmid, tmid = np.empty(B), np.empty((B, 2))
+        _rows_view(rows, sl).geometry(mid, dmid, tmid)
+        c, j = self._clearance_rows(rows, sl)
+        o = self.opts
+        progress, rew = np.empty(B), np.empty(B)
+        term, trunc = np.empty(B, dtype=np.bool_), np.empty(B, dtype=np.bool_)
+        has_obst = self.n_obstacle_obs > 0
+        reward_rows(P0, P1, tmid, rows.dist[sl], self.stepper.dt, o["cross_track_weight"], has_obst, c,
+                    o.get("clearance_margin", 0.0), o.get("clearance_weight", 0.0), o.get("collision_penalty", 0.0),
+                    failed, steps, o["episode_steps"], progress, rew, term, trunc)
+        self._observe_rows(rows, X, out, sl, c, j)
+        return rew, term, trunc, progress, c
+
+    @staticmethod
+    def batch_setup(vec) -> None:
+        """Give the robots of a vector env one PathRows (each env's row a row of it)."""
+        e0 = vec.envs[0]
+        rows = PathRows(vec.num_envs, len(e0.signal_columns), e0._max_obstacles())
+        for i, e in enumerate(vec.envs):
+            e.rows, e._r = rows, i
+        vec.path_rows = rows
+        vec._S0 = np.empty_like(rows.S)
+
+    @staticmethod
+    def batch_step(vec, actions):
+        """:meth:`step` of every robot of a :class:`~uwsnake.envs.vector.UWSnakeVectorEnv` at once, on the
+        batch arrays (the same compiled row code as :meth:`step`)."""
+        e0 = vec.envs[0]
+        b, rows = vec.batch, vec.path_rows
+        A = np.asarray(actions, dtype=np.float64).reshape(vec.num_envs, 2)
+        e0._apply_rows(A, b.x, b.params, rows, slice(None))
+        S0 = vec._S0
+        S0[:] = rows.S
+        P0 = S0[:, :2]
+        codes = b.advance()
+        b.signals(e0.signal_columns, rows.S)
+        failed = codes != 0
+        if failed.any():
+            rows.S[failed] = S0[failed]            # a failed period keeps the last measurement
+        vec._steps += 1
+        rew, term, trunc, _, _ = e0._finish_rows(rows, b.x, P0, failed, vec._steps, vec._obs, slice(None))
+        return rew, term, trunc
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
@@ -283,9 +362,18 @@ class PathFollowingEnv(UWSnakeEnv):
         self.obstacles = self._draw_obstacles()
         self.stepper.reset(self.current_slots.params(self.current))
         self._steps = 0
-        self._measured = self._measure()
-        return self._obs(*self._measured), {"current": self.current, "path": self.path.describe(),
-                                            "obstacles": [list(c) + [r] for c, r in self.obstacles]}
+        r = self._r
+        self.rows.set_episode(r, self.path, self.obstacles)
+        self._measure_signals()
+        self._measure_rows(self.rows, r, r + 1)
+        obs = np.empty((1, self.observation_space.shape[0]))
+        self._observe_rows(self.rows, self.stepper.x[None, :], obs, slice(r, r + 1))
+        return obs[0], {"current": self.current, "path": self.path.describe(),
+                        "obstacles": [list(c) + [r_] for c, r_ in self.obstacles]}
+
+    def _measure_signals(self) -> None:
+        s = self.stepper.evaluate_signals()
+        self.rows.S[self._r] = s[self.signal_columns]
 
     def action_to_references(self, action) -> tuple[float, float]:
         """``(θ_ref, v_ref)`` of an action in [−1, 1]² (``action = "heading_speed"``): θ_ref relative to the
@@ -324,38 +412,45 @@ class PathFollowingEnv(UWSnakeEnv):
     def _apply(self, action) -> None:
         """Set the compensator (4.2) states that hold φ0 and ω over the next period, or (``action =
         "heading_speed"``) the held references θ_ref, θ̇_ref = 0, v_ref of (4.5)-(4.6)."""
-        st = self.stepper
-        if self._refs is not None:
-            theta_ref, v_ref = self.action_to_references(action)
-            st.params[self._refs] = (theta_ref, 0.0, v_ref)
-            return
-        phi0, omega = self.action_to_command(action)
-        st.x[self._i_phi0] = phi0
-        st.x[self._i_phi0dot] = 0.0
-        st.x[self._i_ldot] = omega
+        st, r = self.stepper, self._r
+        A = np.asarray(action, dtype=np.float64).reshape(1, 2)
+        self._apply_rows(A, st.x[None, :], st.params[None, :], self.rows, slice(r, r + 1))
+        self._S0 = self.rows.S[r].copy()
 
     def _finish(self, code: int):
-        st = self.stepper
-        _, p0, _, _ = self._measured
+        st, rows, r = self.stepper, self.rows, self._r
         self._steps += 1
-        truncated = self._steps >= self.opts["episode_steps"]
+        failed = np.array([code != 0])
+        if code == 0:
+            self._measure_signals()
+        else:
+            rows.S[r] = self._S0
+        obs = np.empty((1, self.observation_space.shape[0]))
+        rew, term, trunc, progress, c = self._finish_rows(rows, st.x[None, :], self._S0[None, :2], failed,
+                                                          np.array([self._steps]), obs, slice(r, r + 1))
         if code != 0:
-            return self._obs(*self._measured), -1.0, True, False, {"current": self.current, "status": code}
-        self._measured = s, p1, dist, tangent = self._measure()
-        _, t_mid = self.path_geometry(0.5 * (p0 + p1))
-        progress = float(np.dot(p1 - p0, t_mid)) / st.dt
-        reward = progress - self.opts["cross_track_weight"] * abs(dist)
-        info = {"current": self.current, "progress": progress, "cross_track": dist}
-        terminated = False
-        reward, terminated = self._obstacle_reward(s, reward, info)
-        if not math.isfinite(reward):
-            reward, terminated = -1.0, True
+            return obs[0], -1.0, True, False, {"current": self.current, "status": code}
+        info = {"current": self.current, "progress": float(progress[0]), "cross_track": float(rows.dist[r])}
+        if self.n_obstacle_obs:
+            info["clearance"] = float(c[0])
+            if c[0] < 0:
+                info["collision"] = True
         if self.render_mode == "human":
             self.render()
-        return self._obs(*self._measured), float(reward), terminated, truncated and not terminated, info
+        return obs[0], float(rew[0]), bool(term[0]), bool(trunc[0]), info
 
-    def _obstacle_reward(self, s, reward, info):
-        return reward, False
+
+def _rows_view(rows: PathRows, sl: slice) -> PathRows:
+    """The rows ``sl`` of ``rows`` as a PathRows sharing its arrays (for a geometry at other points)."""
+    lo, hi, _ = sl.indices(rows.B)
+    if lo == 0 and hi == rows.B:
+        return rows
+    v = PathRows.__new__(PathRows)
+    v.B = hi - lo
+    v.prm, v.expr, v.obst, v.n_obst = rows.prm[sl], rows.expr[sl], rows.obst[sl], rows.n_obst[sl]
+    v.S, v.dist, v.tan, v.F = rows.S[sl], rows.dist[sl], rows.tan[sl], rows.F[sl]
+    v._groups = None
+    return v
 
 
 class ObstacleAvoidanceEnv(PathFollowingEnv):
@@ -411,33 +506,25 @@ class ObstacleAvoidanceEnv(PathFollowingEnv):
             obstacles.append(((float(c[0]), float(c[1])), self._uniform(o["obstacle_radius"])))
         return obstacles
 
+    def _max_obstacles(self) -> int:
+        return self.opts["n_obstacles"][1]
+
+    def _clearance_rows(self, rows, sl):
+        """Clearance (the smallest distance from a link's CM to an obstacle's rim, m) and the nearest
+        obstacle of the rows ``sl``, from their measured plant states (the model's link positions, (B, 1, n)
+        so that each row is computed as alone)."""
+        Xp = rows.S[sl, self._s_plant:]
+        L = np.ascontiguousarray(np.asarray(self.model.link_positions(Xp[:, None, :]))[:, 0])
+        B = Xp.shape[0]
+        c, j = np.empty(B), np.empty(B, dtype=np.int64)
+        clearance_rows(L, rows.obst[sl], rows.n_obst[sl], c, j)
+        return c, j
+
     def clearance(self, s) -> tuple[float, int]:
-        """Smallest distance from a link's CM to an obstacle's rim (m), and that obstacle's index."""
-        if not self.obstacles:
-            return math.inf, -1
-        links = np.asarray(self.model.link_positions(s[self._plant]))
-        best, j_best = math.inf, -1
-        for j, ((cx, cy), r) in enumerate(self.obstacles):
-            c = float(np.min(np.hypot(links[:, 0] - cx, links[:, 1] - cy))) - r
-            if c < best:
-                best, j_best = c, j
-        return best, j_best
-
-    def _obstacle_obs(self, s, p) -> list:
-        c, j = self.clearance(s)
-        if j < 0:
-            return [[0.0, 0.0, 10.0]]
-        (cx, cy), _ = self.obstacles[j]
-        th = s[self._head][0]
-        dx, dy = cx - p[0], cy - p[1]
-        co, sn = math.cos(th), math.sin(th)
-        return [[co * dx + sn * dy, -sn * dx + co * dy, min(c, 10.0)]]
-
-    def _obstacle_reward(self, s, reward, info):
-        c, _ = self.clearance(s)
-        info["clearance"] = c
-        o = self.opts
-        if c < 0:
-            info["collision"] = True
-            return reward - o["collision_penalty"], True
-        return reward - o["clearance_weight"] * max(0.0, o["clearance_margin"] - c), False
+        """Smallest distance from a link's CM to an obstacle's rim (m), and that obstacle's index, for the
+        signal buffer ``s`` (inf, −1 without obstacles)."""
+        rows = PathRows(1, len(self.signal_columns), self._max_obstacles())
+        rows.set_episode(0, self.path, self.obstacles)
+        rows.S[0] = np.asarray(s)[self.signal_columns]
+        c, j = self._clearance_rows(rows, slice(0, 1))
+        return float(c[0]), int(j[0])

@@ -59,6 +59,9 @@ class UWSnakeVectorEnv(VectorEnv):
         self._autoreset = np.zeros(num_envs, dtype=bool)
         self._steps = np.zeros(num_envs, dtype=np.int64)
         self._batch_step = getattr(type(e0), "batch_step", None)
+        setup = getattr(type(e0), "batch_setup", None)
+        if setup is not None:                     # e.g. the path environments' per-robot rows
+            setup(self)
 
     def reset(self, *, seed: int | list[int] | None = None, options: dict | None = None):
         if seed is None:

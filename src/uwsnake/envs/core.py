@@ -199,10 +199,14 @@ def cost_bounds(info, skip, fixed, fractions, bounds):
 
 @njit(nogil=True)
 def batch_advance(lo, hi, X, Z, P, ext, T, dt, seg_due, due, Xo, Zo, rtol, atol, max_step, max_rhs, info, ylast,
-                  codes, ctl, guard, skip):
+                  codes, ctl, guard, skip, idx, S):
     """Advance robots lo..hi-1 over [T[r], T[r] + dt]: rows of X updated in place, T[r] += dt, codes[r] the
-    status; a robot with skip[r] (its episode ended: it is reset next) is left as it is, status 0."""
+    status; a robot with skip[r] (its episode ended: it is reset next) is left as it is, status 0. Then the
+    signals ``idx`` of each advanced robot at its new (T[r], X[r], Z[r]) into S[r] (as batch_signals; none if
+    idx is empty)."""
     seg = np.empty(2)
+    s = np.empty({ns})
+    g = np.empty({ng})
     for r in range(lo, hi):
         if skip[r]:
             codes[r] = 0
@@ -217,6 +221,10 @@ def batch_advance(lo, hi, X, Z, P, ext, T, dt, seg_due, due, Xo, Zo, rtol, atol,
             for i in range(X.shape[1]):
                 X[r, i] = Xo[r, 1, i]
         T[r] = seg[1]
+        if idx.shape[0] > 0:
+            signals(T[r], X[r], Z[r], P[r], ext, s, g)
+            for c in range(idx.shape[0]):
+                S[r, c] = s[idx[c]]
 '''
 
 
@@ -283,6 +291,8 @@ class BatchStepper:
         self._guard = first._guard                             # the first robot's ranges (wide: body lengths/s)
         self.workers = max(1, min(B, workers or os.cpu_count() or 1))
         self._pool = ThreadPoolExecutor(self.workers - 1) if self.workers > 1 else None
+        self._sig_idx = np.zeros(0, dtype=np.int64)          # advance_signals: none by default
+        self._sig_out = np.zeros((B, 1))
         # cumulative-cost cuts: from each end, halves of what is left, PIECES_PER_END pieces per end
         half = 0.5 * (1.0 - 0.5 ** np.arange(1, self.PIECES_PER_END))
         self._fractions = np.concatenate([half, [0.5], 1.0 - half[::-1]])
@@ -294,7 +304,7 @@ class BatchStepper:
     def _run(self, lo: int, hi: int) -> None:
         self.module.batch_advance(lo, hi, self.x, self.z, self.params, self._ext, self.t, self.dt, self._seg_due,
                                   self._due, self._Xo, self._Zo, *self._args, self._info, self._ylast, self.codes,
-                                  self._ctl, self._guard, self.skip)
+                                  self._ctl, self._guard, self.skip, self._sig_idx, self._sig_out)
 
     def pieces(self) -> list[tuple[int, int]]:
         """This period's pieces ``(lo, hi)`` in order (see the class docstring)."""
@@ -323,6 +333,13 @@ class BatchStepper:
         for f in futures:
             f.result()
         return self.codes
+
+    def advance_signals(self, idx: np.ndarray, out: np.ndarray) -> None:
+        """Let :meth:`advance` also evaluate the signal-buffer entries ``idx`` of every robot it advanced, at its
+        new time and state, into the rows of ``out`` (B, len(idx), C-contiguous), in the worker threads (as
+        :meth:`signals` after :meth:`advance` would; robots skipped keep their rows)."""
+        self._sig_idx = np.ascontiguousarray(idx, dtype=np.int64)
+        self._sig_out = out
 
     def signals(self, idx: np.ndarray, out: np.ndarray) -> np.ndarray:
         """The signal-buffer entries ``idx`` of every robot at its current time and state (one compiled call)."""

@@ -334,6 +334,7 @@ class PathFollowingEnv(UWSnakeEnv):
             e.rows, e._r = rows, i
         vec.path_rows = rows
         vec._S0 = np.empty_like(rows.S)
+        vec.batch.advance_signals(e0.signal_columns, rows.S)     # the measurement, evaluated by advance
 
     @staticmethod
     def batch_step(vec, actions):
@@ -346,8 +347,7 @@ class PathFollowingEnv(UWSnakeEnv):
         S0 = vec._S0
         S0[:] = rows.S
         P0 = S0[:, :2]
-        codes = b.advance()
-        b.signals(e0.signal_columns, rows.S)
+        codes = b.advance()                        # and rows.S of every robot advanced
         failed = codes != 0
         if failed.any():
             rows.S[failed] = S0[failed]            # a failed period keeps the last measurement

@@ -128,6 +128,12 @@ class SwimEnv(UWSnakeEnv):
 
     # ------------------------------------------------------------------ batched (vector env)
     @staticmethod
+    def batch_setup(vec) -> None:
+        """The measured part of the robots' observations, evaluated by the batch's advance (its threads)."""
+        vec.swim_S = np.zeros((vec.num_envs, len(vec.envs[0].obs_index)))
+        vec.batch.advance_signals(vec.envs[0].obs_index, vec.swim_S)
+
+    @staticmethod
     def batch_step(vec, actions):
         """:meth:`step` of every robot of a :class:`~uwsnake.envs.vector.UWSnakeVectorEnv` at once:
         the actions written and the observations and rewards computed on the batch arrays."""
@@ -136,15 +142,16 @@ class SwimEnv(UWSnakeEnv):
         a = np.clip(np.asarray(actions, dtype=np.float64).reshape(vec.num_envs, e0.k), -1.0, 1.0)
         b.params[:, e0._act] = a * e0._scale
         cols = [e0._i_dist, e0._i_work]
-        before = b.x[:, cols].copy()
-        codes = b.advance()
+        before = b.x[:, cols]
+        m = len(e0.obs_index)
+        S = vec.swim_S
+        codes = b.advance()                      # and S, the measured part of the observations
         after = b.x[:, cols]
         dt = b.dt
         speed = (after[:, 0] - before[:, 0]) / dt
         power = (after[:, 1] - before[:, 1]) / dt
         rew = speed - e0.opts["power_cost"] * power
-        m = len(e0.obs_index)
-        b.signals(e0.obs_index, vec._obs[:, :m])
+        vec._obs[:, :m] = S
         t = b.t
         vec._obs[:, m] = np.sin(e0._omega * t)
         vec._obs[:, m + 1] = np.cos(e0._omega * t)

@@ -61,3 +61,28 @@ def test_vector_rejects_bad_sizes():
     from uwsnake.envs.core import EnvConfigError
     with pytest.raises(EnvConfigError, match="num_envs = 0"):
         UWSnakeVectorEnv("uwsnake/Swim-v0", 0)
+
+
+def test_batch_pieces_cover_the_robots_by_cost_and_change_no_result():
+    """BatchStepper.advance with two threads: contiguous pieces that cover every robot once, cut at
+    about equal predicted cost (previous right-hand-side counts; skipped robots cost nothing), and
+    the same states as one thread integrating all robots from the same start."""
+    vec = UWSnakeVectorEnv("uwsnake/Swim-v0", 8, workers=2, action="offsets")
+    b = vec.batch
+    vec.reset(seed=3)
+    b._info[:, 2] = [40, 1, 1, 1, 1, 1, 1, 40]
+    b.skip[:] = [False] * 7 + [True]
+    pieces = b.pieces()
+    assert pieces[0][0] == 0 and pieces[-1][1] == 8
+    assert all(p[1] == q[0] for p, q in zip(pieces[:-1], pieces[1:]))
+    assert pieces[0] == (0, 1) and pieces[-1][0] < 7       # robot 0 is over half the cost, robot 7 (skipped) none
+    b.skip[:] = False
+    assert b.pieces()[-1] == (7, 8)                          # robot 7 is over a quarter: a piece of its own
+    start = [a.copy() for a in (b.x, b.z, b.t, b._info)]
+    b.advance()
+    threaded = b.x.copy(), b.codes.copy()
+    for a, s in zip((b.x, b.z, b.t, b._info), start):
+        a[:] = s
+    b._run(0, b.B)
+    assert np.array_equal(b.x, threaded[0]) and np.array_equal(b.codes, threaded[1])
+    vec.close()

@@ -46,7 +46,7 @@ def main() -> None:
     def one():
         b._run(0, b.B)
 
-    ways = {"old (8 chunks, pool.map)": old, "new (balanced shares, caller runs one)": b.advance,
+    ways = {"old (8 chunks, pool.map)": old, "new (cost pieces from both ends, caller works)": b.advance,
             "one thread": one}
     tw = {k: 0.0 for k in ways}
     tc = {k: 0.0 for k in ways}

@@ -329,9 +329,11 @@ class BatchStepper:
             return self.codes
         pieces = deque(self.pieces())
         futures = [self._pool.submit(self._take, pieces, False) for _ in range(self.workers - 1)]
-        self._take(pieces, True)
-        for f in futures:
-            f.result()
+        try:
+            self._take(pieces, True)
+        finally:                                  # the threads are done with the arrays before anything else
+            for f in futures:
+                f.result()
         return self.codes
 
     def advance_signals(self, idx: np.ndarray, out: np.ndarray) -> None:

@@ -36,7 +36,7 @@ def main() -> None:
         for a, s in zip((b.x, b.z, b.t, b._info), snap):
             a[:] = s
 
-    pool = ThreadPoolExecutor(2)
+    pool = ThreadPoolExecutor(2)         # the old dispatch
     bounds = np.linspace(0, b.B, 9).astype(int)
     chunks = [(int(lo), int(hi)) for lo, hi in zip(bounds[:-1], bounds[1:])]
 
@@ -46,7 +46,7 @@ def main() -> None:
     def one():
         b._run(0, b.B)
 
-    ways = {"old (8 chunks, pool.map)": old, "new (cost pieces from both ends, caller works)": b.advance,
+    ways = {"old (8 chunks, pool.map)": old, "new (cost pieces, both ends, caller works)": b.advance,
             "one thread": one}
     tw = {k: 0.0 for k in ways}
     tc = {k: 0.0 for k in ways}

@@ -15,8 +15,10 @@ module's integrator for each, so the threads run in parallel without the GIL (as
 from __future__ import annotations
 
 import os
+import threading
+import time
+import weakref
 from collections import deque
-from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
 import numpy as np
@@ -290,7 +292,8 @@ class BatchStepper:
         self._ctl = np.zeros(2)                                # one stop flag for the batch
         self._guard = first._guard                             # the first robot's ranges (wide: body lengths/s)
         self.workers = max(1, min(B, workers or os.cpu_count() or 1))
-        self._pool = ThreadPoolExecutor(self.workers - 1) if self.workers > 1 else None
+        self._pool = [_PieceWorker(self) for _ in range(self.workers - 1)] if self.workers > 1 else None
+        self._finalizer = weakref.finalize(self, _stop_workers, self._pool or [])   # once, on close() or collection
         self._sig_idx = np.zeros(0, dtype=np.int64)          # advance_signals: none by default
         self._sig_out = np.zeros((B, 1))
         # cumulative-cost cuts: from each end, halves of what is left, PIECES_PER_END pieces per end
@@ -328,12 +331,13 @@ class BatchStepper:
             self._run(0, self.B)
             return self.codes
         pieces = deque(self.pieces())
-        futures = [self._pool.submit(self._take, pieces, False) for _ in range(self.workers - 1)]
+        for w in self._pool:                      # one hand-off per thread: it takes pieces from the back
+            w.start_taking(pieces)
         try:
             self._take(pieces, True)
         finally:                                  # the threads are done with the arrays before anything else
-            for f in futures:
-                f.result()
+            for w in self._pool:
+                w.wait()
         return self.codes
 
     def advance_signals(self, idx: np.ndarray, out: np.ndarray) -> None:
@@ -349,6 +353,66 @@ class BatchStepper:
         return out
 
     def close(self) -> None:
-        if self._pool is not None:
-            self._pool.shutdown(wait=False)
-            self._pool = None
+        self._finalizer()
+        self._pool = None
+
+
+class _PieceWorker:
+    """A thread of a :class:`BatchStepper` that, on each hand-off, takes pieces from the back of the
+    period's queue until none is left. The hand-off and the completion are two locks used as
+    signals (cheaper than a future); the caller, done with its own pieces, waits for a thread by
+    yielding for a short while (the thread is then on its last piece) before it blocks."""
+
+    #: yields (each a sched_yield, the GIL released) before the caller blocks on a thread's completion
+    SPIN = 200
+
+    def __init__(self, stepper: "BatchStepper") -> None:
+        self._stepper = weakref.ref(stepper)
+        self._go = threading.Lock()
+        self._go.acquire()
+        self._done = threading.Lock()
+        self._done.acquire()
+        self.finished = True
+        self.error: BaseException | None = None
+        self.stop = False
+        self._pieces: deque | None = None
+        self._thread = threading.Thread(target=self._loop, name="uwsnake-batch", daemon=True)
+        self._thread.start()
+
+    def _loop(self) -> None:
+        while True:
+            self._go.acquire()
+            if self.stop:
+                return
+            stepper = self._stepper()
+            try:
+                if stepper is not None:
+                    stepper._take(self._pieces, False)
+            except BaseException as exc:          # handed to the caller by wait()
+                self.error = exc
+            finally:
+                stepper = None                    # no reference kept while waiting: the batch can be collected
+            self._pieces = None
+            self.finished = True
+            self._done.release()
+
+    def start_taking(self, pieces: deque) -> None:
+        self._pieces = pieces
+        self.finished = False
+        self._go.release()
+
+    def wait(self) -> None:
+        for _ in range(self.SPIN):
+            if self.finished:
+                break
+            time.sleep(0)
+        self._done.acquire()
+        if self.error is not None:
+            exc, self.error = self.error, None
+            raise exc
+
+
+def _stop_workers(workers) -> None:
+    for w in workers:
+        w.stop = True
+        w._go.release()

@@ -16,6 +16,8 @@ from uwsnake.envs.vector import UWSnakeVectorEnv  # noqa: E402
     ("uwsnake/PathFollowing-v0", 2, {"paths": ["implicit", "circle", "line"], "action": "heading_speed",
                                      "observe_current_estimate": True}),
     ("uwsnake/ObstacleAvoidance-v0", 2, {"obstacle_distance": (0.9, 1.4), "obstacle_lateral": (-0.6, 0.6)}),
+    # torques large enough to end episodes at the divergence guard: a failed period's observation and reward
+    ("uwsnake/Swim-v0", 9, {"action": "torque", "max_torque": 20.0}),
 ])
 def test_vector_equals_single_envs_and_autoresets(env_id, n_act, opts):
     """Robot i of a vector env reset with seed s follows, bit for bit, a single env reset with
@@ -33,13 +35,19 @@ def test_vector_equals_single_envs_and_autoresets(env_id, n_act, opts):
     if "Path" in env_id and "implicit" in opts["paths"]:     # robots on different kinds of path
         assert len({info["path"]["kind"] for info in infos}) > 1
     done = np.zeros(3, dtype=bool)
+    failed = np.zeros(3, dtype=bool)
     for k in range(steps):
         ov, rv, tv, trv, _ = vec.step(acts[k])
         for i, e in enumerate(singles):
             if not done[i]:
                 o1, r1, t1, tr1, _ = e.step(acts[k, i])
                 assert np.array_equal(ov[i], o1) and rv[i] == r1 and tv[i] == t1 and trv[i] == tr1
+        failed |= tv & ~done
         done |= tv | trv
+    if opts.get("action") == "torque":                # failed integrations ended episodes, as in the single envs
+        assert failed.any() and done.all()
+        vec.close()
+        return
     if "Obstacle" in env_id:                          # the clearance penalty was active (c < margin = 0.5 m)
         assert 0 < ov[:, 10].min() < 0.5 and done.all()
         vec.close()

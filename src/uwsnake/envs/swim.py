@@ -28,12 +28,43 @@ from ..gaits import SinusoidalGait
 from ..registry import MODELS
 from ..sensors import IdealSensors
 from ..sim.blocks import ClosedLoop
+from ..sim.kernel import njit
 from .base import UWSnakeEnv, check_choice, check_number
 from .blocks import HeldCommand, JointEncoders, RewardMeter, values_slice
 
 __all__ = ["SwimEnv", "ACTIONS"]
 
 ACTIONS = ("torque", "offsets")
+
+
+@njit(nogil=True)
+def swim_finish_rows(X, before, i_dist, i_work, dt, power_cost, S, T, omega, codes, steps, episode_steps, obs, rew,
+                     term, trunc):  # pragma: no cover - compiled
+    """:meth:`SwimEnv._finish` of every robot after a period, with the same arithmetic: the observation
+    (the measured signals S[r], then sin ωt, cos ωt; after a failed integration its non-finite entries 0),
+    the reward ``Δs/Δt − power_cost · ΔW/Δt`` from the meter's states before (``before[r]``) and after
+    (X[r]), −1 on a failure (terminated), truncation at ``episode_steps`` (``steps[r]`` counted here)."""
+    m = S.shape[1]
+    for r in range(X.shape[0]):
+        for c in range(m):
+            obs[r, c] = S[r, c]
+        wt = omega * T[r]
+        obs[r, m] = math.sin(wt)
+        obs[r, m + 1] = math.cos(wt)
+        steps[r] += 1
+        if codes[r] != 0:
+            rew[r] = -1.0
+            term[r] = True
+            trunc[r] = False
+            for c in range(m + 2):
+                if not math.isfinite(obs[r, c]):
+                    obs[r, c] = 0.0
+        else:
+            speed = (X[r, i_dist] - before[r, 0]) / dt
+            power = (X[r, i_work] - before[r, 1]) / dt
+            rew[r] = speed - power_cost * power
+            term[r] = False
+            trunc[r] = steps[r] >= episode_steps
 
 
 class _GaitBeneathOffsets(SinusoidalGait):
@@ -146,21 +177,11 @@ class SwimEnv(UWSnakeEnv):
         m = len(e0.obs_index)
         S = vec.swim_S
         codes = b.advance()                      # and S, the measured part of the observations
-        after = b.x[:, cols]
-        dt = b.dt
-        speed = (after[:, 0] - before[:, 0]) / dt
-        power = (after[:, 1] - before[:, 1]) / dt
-        rew = speed - e0.opts["power_cost"] * power
-        vec._obs[:, :m] = S
-        t = b.t
-        vec._obs[:, m] = np.sin(e0._omega * t)
-        vec._obs[:, m + 1] = np.cos(e0._omega * t)
-        failed = codes != 0
-        rew[failed] = -1.0
-        vec._obs[failed] = 0.0
-        vec._steps += 1                          # the step counts of the robots (their envs' _steps are not kept)
-        trunc = (vec._steps >= e0.opts["episode_steps"]) & ~failed
-        return rew, failed, trunc
+        n = vec.num_envs
+        rew, term, trunc = np.empty(n), np.empty(n, dtype=np.bool_), np.empty(n, dtype=np.bool_)
+        swim_finish_rows(b.x, before, e0._i_dist, e0._i_work, b.dt, e0.opts["power_cost"], S, b.t, e0._omega, codes,
+                         vec._steps, e0.opts["episode_steps"], vec._obs, rew, term, trunc)
+        return rew, term, trunc
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)

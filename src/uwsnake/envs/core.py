@@ -15,7 +15,10 @@ module's integrator for each, so the threads run in parallel without the GIL (as
 from __future__ import annotations
 
 import os
-from concurrent.futures import ThreadPoolExecutor
+import threading
+import time
+import weakref
+from collections import deque
 from typing import Any
 
 import numpy as np
@@ -172,11 +175,40 @@ def batch_signals(X, Z, P, ext, T, idx, S):
 
 
 @njit(nogil=True)
+def cost_bounds(info, skip, fixed, fractions, bounds):
+    """Contiguous pieces of about the given cumulative cost fractions: robot r costs info[r, 2] + fixed
+    (its right-hand sides of the previous period), 0 if skip[r]; bounds[k] = the first robot whose
+    cumulative cost exceeds fractions[k - 1] of the total (bounds[0] = 0, bounds[-1] = B)."""
+    B = info.shape[0]
+    total = 0.0
+    for r in range(B):
+        if not skip[r]:
+            total += info[r, 2] + fixed
+    bounds[0] = 0
+    k = 0
+    acc = 0.0
+    for r in range(B):
+        if not skip[r]:
+            acc += info[r, 2] + fixed
+        while k < fractions.shape[0] and acc >= fractions[k] * total:
+            k += 1
+            bounds[k] = r + 1
+    while k < fractions.shape[0]:
+        k += 1
+        bounds[k] = B
+    bounds[fractions.shape[0] + 1] = B
+
+
+@njit(nogil=True)
 def batch_advance(lo, hi, X, Z, P, ext, T, dt, seg_due, due, Xo, Zo, rtol, atol, max_step, max_rhs, info, ylast,
-                  codes, ctl, guard, skip):
+                  codes, ctl, guard, skip, idx, S):
     """Advance robots lo..hi-1 over [T[r], T[r] + dt]: rows of X updated in place, T[r] += dt, codes[r] the
-    status; a robot with skip[r] (its episode ended: it is reset next) is left as it is, status 0."""
+    status; a robot with skip[r] (its episode ended: it is reset next) is left as it is, status 0. Then the
+    signals ``idx`` of each advanced robot at its new (T[r], X[r], Z[r]) into S[r] (as batch_signals; none if
+    idx is empty)."""
     seg = np.empty(2)
+    s = np.empty({ns})
+    g = np.empty({ng})
     for r in range(lo, hi):
         if skip[r]:
             codes[r] = 0
@@ -191,6 +223,10 @@ def batch_advance(lo, hi, X, Z, P, ext, T, dt, seg_due, due, Xo, Zo, rtol, atol,
             for i in range(X.shape[1]):
                 X[r, i] = Xo[r, 1, i]
         T[r] = seg[1]
+        if idx.shape[0] > 0:
+            signals(T[r], X[r], Z[r], P[r], ext, s, g)
+            for c in range(idx.shape[0]):
+                S[r, c] = s[idx[c]]
 '''
 
 
@@ -200,10 +236,19 @@ class BatchStepper:
 
     The steppers' ``params``, ``x`` and ``z`` become rows of the batch arrays (views), so each
     environment writes its action and reads its state as it does alone.
+
+    With ``workers`` > 1 threads, :meth:`advance` cuts the robots into contiguous pieces of
+    predicted cost (each robot's right-hand-side count of its previous period, ``info[r, 2]``,
+    plus a fixed overhead; a robot flagged in :attr:`skip` costs nothing): large pieces at both
+    ends, finer towards the middle. The calling thread takes pieces from the front, the pool's
+    threads (one hand-off each) from the back, until none is left, so the threads meet near the
+    middle on an idle machine and a thread slowed by another process leaves its work to the
+    others. Each robot's integration depends only on its own row, so the split changes no
+    result, only the time (docs/envs.md, "Speed").
     """
 
-    #: chunks of robots per worker thread and period (see __init__)
-    CHUNKS_PER_WORKER = 4
+    #: the predicted cost of a robot-period beyond its right-hand sides (in right-hand sides)
+    FIXED_COST = 4.0
 
     def __init__(self, steppers, workers: int | None = None) -> None:
         first = steppers[0]
@@ -247,28 +292,60 @@ class BatchStepper:
         self._ctl = np.zeros(2)                                # one stop flag for the batch
         self._guard = first._guard                             # the first robot's ranges (wide: body lengths/s)
         self.workers = max(1, min(B, workers or os.cpu_count() or 1))
-        self._pool = ThreadPoolExecutor(self.workers) if self.workers > 1 else None
-        # a few chunks per thread, taken by whichever thread is free: robots whose period takes more
-        # steps (or a core another process holds) do not leave the other threads idle at the end
-        n_chunks = self.workers * (self.CHUNKS_PER_WORKER if self.workers > 1 else 1)
-        bounds = np.linspace(0, B, min(B, n_chunks) + 1).astype(int)
-        self._chunks = [(int(a), int(b)) for a, b in zip(bounds[:-1], bounds[1:]) if b > a]
+        self._pool = [_PieceWorker(self) for _ in range(self.workers - 1)] if self.workers > 1 else None
+        self._finalizer = weakref.finalize(self, _stop_workers, self._pool or [])   # once, on close() or collection
+        self._sig_idx = np.zeros(0, dtype=np.int64)          # advance_signals: none by default
+        self._sig_out = np.zeros((B, 1))
+        # cumulative-cost cuts: from each end, halves of what is left, PIECES_PER_END pieces per end
+        half = 0.5 * (1.0 - 0.5 ** np.arange(1, self.PIECES_PER_END))
+        self._fractions = np.concatenate([half, [0.5], 1.0 - half[::-1]])
+        self._bounds = np.zeros(len(self._fractions) + 2, dtype=np.int64)
 
-    def _run(self, chunk: tuple[int, int]) -> None:
-        lo, hi = chunk
+    #: pieces taken from each end of the batch per period (the finest is 2^-PIECES_PER_END of the cost)
+    PIECES_PER_END = 5
+
+    def _run(self, lo: int, hi: int) -> None:
         self.module.batch_advance(lo, hi, self.x, self.z, self.params, self._ext, self.t, self.dt, self._seg_due,
                                   self._due, self._Xo, self._Zo, *self._args, self._info, self._ylast, self.codes,
-                                  self._ctl, self._guard, self.skip)
+                                  self._ctl, self._guard, self.skip, self._sig_idx, self._sig_out)
+
+    def pieces(self) -> list[tuple[int, int]]:
+        """This period's pieces ``(lo, hi)`` in order (see the class docstring)."""
+        self.module.cost_bounds(self._info, self.skip, self.FIXED_COST, self._fractions, self._bounds)
+        b = self._bounds.tolist()
+        return [(lo, hi) for lo, hi in zip(b[:-1], b[1:]) if hi > lo]
+
+    def _take(self, pieces, front: bool) -> None:
+        take = pieces.popleft if front else pieces.pop       # atomic under the GIL: a piece is run once
+        while True:
+            try:
+                lo, hi = take()
+            except IndexError:
+                return
+            self._run(lo, hi)
 
     def advance(self) -> np.ndarray:
         """Advance every robot one period from its own time (:attr:`t`, shared with the steppers) except those
         flagged in :attr:`skip`; returns the status codes (B,)."""
         if self._pool is None:
-            for c in self._chunks:
-                self._run(c)
-        else:
-            list(self._pool.map(self._run, self._chunks))
+            self._run(0, self.B)
+            return self.codes
+        pieces = deque(self.pieces())
+        for w in self._pool:                      # one hand-off per thread: it takes pieces from the back
+            w.start_taking(pieces)
+        try:
+            self._take(pieces, True)
+        finally:                                  # the threads are done with the arrays before anything else
+            for w in self._pool:
+                w.wait()
         return self.codes
+
+    def advance_signals(self, idx: np.ndarray, out: np.ndarray) -> None:
+        """Let :meth:`advance` also evaluate the signal-buffer entries ``idx`` of every robot it advanced, at its
+        new time and state, into the rows of ``out`` (B, len(idx), C-contiguous), in the worker threads (as
+        :meth:`signals` after :meth:`advance` would; robots skipped keep their rows)."""
+        self._sig_idx = np.ascontiguousarray(idx, dtype=np.int64)
+        self._sig_out = out
 
     def signals(self, idx: np.ndarray, out: np.ndarray) -> np.ndarray:
         """The signal-buffer entries ``idx`` of every robot at its current time and state (one compiled call)."""
@@ -276,6 +353,66 @@ class BatchStepper:
         return out
 
     def close(self) -> None:
-        if self._pool is not None:
-            self._pool.shutdown(wait=False)
-            self._pool = None
+        self._finalizer()
+        self._pool = None
+
+
+class _PieceWorker:
+    """A thread of a :class:`BatchStepper` that, on each hand-off, takes pieces from the back of the
+    period's queue until none is left. The hand-off and the completion are two locks used as
+    signals (cheaper than a future); the caller, done with its own pieces, waits for a thread by
+    yielding for a short while (the thread is then on its last piece) before it blocks."""
+
+    #: yields (each a sched_yield, the GIL released) before the caller blocks on a thread's completion
+    SPIN = 200
+
+    def __init__(self, stepper: "BatchStepper") -> None:
+        self._stepper = weakref.ref(stepper)
+        self._go = threading.Lock()
+        self._go.acquire()
+        self._done = threading.Lock()
+        self._done.acquire()
+        self.finished = True
+        self.error: BaseException | None = None
+        self.stop = False
+        self._pieces: deque | None = None
+        self._thread = threading.Thread(target=self._loop, name="uwsnake-batch", daemon=True)
+        self._thread.start()
+
+    def _loop(self) -> None:
+        while True:
+            self._go.acquire()
+            if self.stop:
+                return
+            stepper = self._stepper()
+            try:
+                if stepper is not None:
+                    stepper._take(self._pieces, False)
+            except BaseException as exc:          # handed to the caller by wait()
+                self.error = exc
+            finally:
+                stepper = None                    # no reference kept while waiting: the batch can be collected
+            self._pieces = None
+            self.finished = True
+            self._done.release()
+
+    def start_taking(self, pieces: deque) -> None:
+        self._pieces = pieces
+        self.finished = False
+        self._go.release()
+
+    def wait(self) -> None:
+        for _ in range(self.SPIN):
+            if self.finished:
+                break
+            time.sleep(0)
+        self._done.acquire()
+        if self.error is not None:
+            exc, self.error = self.error, None
+            raise exc
+
+
+def _stop_workers(workers) -> None:
+    for w in workers:
+        w.stop = True
+        w._go.release()

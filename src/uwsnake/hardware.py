@@ -669,7 +669,7 @@ class SampledController(KernelBlock):
     def kernel(self) -> Kernel:
         from .sim.fuse import diagram_source
         imports: list[str] = []
-        body, layout, pin = diagram_source(self.inner, "c_", imports=imports)
+        body, layout, pin = diagram_source(self.inner, "c_", imports=imports, inline_rhs=False)   # run per sample only
         export = [layout.signals[k][0] + i for k in self._exports for i in range(layout.signals[k][1])]
         sampled = self.inner.sampled_blocks
         consts = [f"NX = {self._nx}", f"NZ = {self._nz}", f"NH = {sum(self._sizes)}", f"NSAMP = {len(sampled)}",

@@ -202,10 +202,16 @@ def parameter_vector(loop: ClosedLoop) -> np.ndarray:
     return _parameters(loop, kernels, terms)
 
 
-def diagram_source(loop: ClosedLoop, prefix: str = "", *, imports: list[str] | None = None
-                   ) -> tuple[list[str], Layout, np.ndarray]:
+def diagram_source(loop: ClosedLoop, prefix: str = "", *, imports: list[str] | None = None,
+                   inline_rhs: bool = True) -> tuple[list[str], Layout, np.ndarray]:
     """Source lines of the fused functions of ``loop`` (names start with ``prefix``), their layout,
-    and the parameter vector. ``imports`` collects the import lines of the kernels."""
+    and the parameter vector. ``imports`` collects the import lines of the kernels.
+
+    With ``inline_rhs`` the right-hand side's pass over the diagram (``rhs_signals`` and the
+    derivatives in ``rhs``) inlines the block kernels (numba ``inline="always"`` copies of them):
+    a call passing arrays costs ~40–90 ns, ~15 % of the complex Chapter 2 rhs, for ~2 s more
+    compilation of the structure (docs/kernels.md, "Performance notes"). ``signals``, ``update``
+    and ``log_grid`` keep plain calls."""
     imports = [] if imports is None else imports
     shapes = loop.signal_shapes
     sig: dict[str, tuple[int, int]] = {}
@@ -285,12 +291,19 @@ def diagram_source(loop: ClosedLoop, prefix: str = "", *, imports: list[str] | N
             ga += sn
         return lines
 
-    def term_calls(available: set[str]) -> list[str]:
+    def hot(alias: str, inline: bool) -> str:
+        """``alias``, or its inlined copy for the right-hand side's pass."""
+        if not inline:
+            return alias
+        imports.append(f"{alias}_i = njit(inline='always')({alias}.py_func)")
+        return f"{alias}_i"
+
+    def term_calls(available: set[str], inline: bool = False) -> list[str]:
         lines = []
         for i, (term, at) in enumerate(terms):
             if f"@term {i}" in available or at not in available:
                 continue
-            f = _ref(term.function, f"{P}t{i}", imports)
+            f = hot(_ref(term.function, f"{P}t{i}", imports), inline)
             (ao, an), (to, tn), (pa, pn) = sig[at], tsig[i], tpar[i]
             lines += [f"    # shared term {i}: {function_reference(term.function)[1]} at {at}",
                       f"    {f}(t, s[{ao}:{ao + an}], p[{pa}:{pa + pn}], s[{to}:{to + tn}])"]
@@ -299,12 +312,12 @@ def diagram_source(loop: ClosedLoop, prefix: str = "", *, imports: list[str] | N
 
     commanded = _commanded(loop, kernels)
 
-    def signals_source(name: str, command: bool) -> list[str]:
+    def signals_source(name: str, command: bool, inline: bool) -> list[str]:
         lines = ["@njit", f"def {name}(t, x, z, p, ext, s, g):"]
         if n_ext:
             lines += copy("s", 0, "ext", 0, n_ext)
         available = set(loop.input_names)
-        lines += term_calls(available)
+        lines += term_calls(available, inline)
         for b in loop.order:
             k = kernels[b.name]
             if command and b.name in commanded:     # the law's accelerations in place of its torques
@@ -313,21 +326,24 @@ def diagram_source(loop: ClosedLoop, prefix: str = "", *, imports: list[str] | N
             else:
                 f = _ref(k.outputs, f"{P}b{idx[b.name]}_out", imports)
                 lines.append(f"    # {b.name}: {type(b).__name__}")
+            f = hot(f, inline)
             lines += gather(b, available)
             so = sig[outs(b.name)[0]][0] if b.output_names else 0
             sn = sum(sig[s][1] for s in outs(b.name))
             lines.append(f"    {f}({args(b, f's[{so}:{so + sn}]')})")
             available.update(outs(b.name))
-            lines += term_calls(available)
+            lines += term_calls(available, inline)
         lines.append("    return")
         return lines
 
-    src: list[str] = signals_source(f"{P}signals", False)
+    src: list[str] = signals_source(f"{P}signals", False, False)
     models = set(commanded.values())
-    if commanded:      # the right-hand side's own pass: the commanded laws write ū where their torques go
-        src += ["", ""] + signals_source(f"{P}rhs_signals", True)
+    # the right-hand side's own pass: the commanded laws write ū where their torques go; kernels inlined
+    own_pass = bool(commanded) or inline_rhs
+    if own_pass:
+        src += ["", ""] + signals_source(f"{P}rhs_signals", True, inline_rhs)
     src += ["", "", "@njit", f"def {P}rhs(t, x, z, p, ext, s, g, dx):",
-            f"    {P}{'rhs_signals' if commanded else 'signals'}(t, x, z, p, ext, s, g)"]
+            f"    {P}{'rhs_signals' if own_pass else 'signals'}(t, x, z, p, ext, s, g)"]
     for b in loop.blocks:
         if not b.state_names:
             continue
@@ -338,6 +354,7 @@ def diagram_source(loop: ClosedLoop, prefix: str = "", *, imports: list[str] | N
             f = _ref(k.commanded_derivatives, f"{P}b{idx[b.name]}_cder", imports)
         else:
             f = _ref(k.derivatives, f"{P}b{idx[b.name]}_der", imports)
+        f = hot(f, inline_rhs)
         xs = loop.state_slice(b.name)
         src += gather(b, None)
         src.append(f"    {f}({args(b, f'dx[{xs.start}:{xs.stop}]')})")

@@ -60,7 +60,7 @@ def test_commanded_rhs_equals_the_blocks_and_keeps_the_torques(kind):
     loop = _loop(plant)
     f = fuse(loop)
     assert f.layout.commanded == PAIR
-    assert "def rhs_signals" in f.source
+    assert "commanded accelerations for plant" in f.source
     for x in _states(loop, rng):
         _close(f.derivatives(0.8, x), loop.derivatives(0.8, x))
         # the signals (logging, observations) still carry the law's torques, bit for bit
@@ -99,6 +99,6 @@ def test_commanded_is_off_where_the_cancellation_is_not_exact():
     for loop in (mismatch, metered):
         f = fuse(loop)
         assert f.layout.commanded == ()
-        assert "def rhs_signals" not in f.source
+        assert "commanded accelerations for" not in f.source
         for x in _states(loop, rng, 2):
             np.testing.assert_array_equal(f.derivatives(0.5, x), loop.derivatives(0.5, x))

@@ -82,3 +82,24 @@ def test_sweep_writes_a_netcdf_grid_and_plots_from_it(tmp_path):
     assert len(rows) == 4
     out = plot_sweep(tmp_path / "sweep.nc", "distance")
     assert out.exists() and out.stat().st_size > 1000
+
+
+def test_loops_sharing_a_module_keep_their_own_guard_ranges():
+    """Two robots of one structure with different link lengths share a compiled module in a batch;
+    their divergence guards (ranges in body lengths per second) are each robot's own."""
+    from uwsnake.batch import _fused
+    from uwsnake.scenarios import build_loop
+    from uwsnake.sim.fuse import fuse
+    loops = []
+    for length in (None, 0.25):
+        _, data = load_scenario_data("case2-complex-lateral-undulation",
+                                     [] if length is None else [f"robot.link_length={length}"])
+        loops.append(build_loop(RunScenario.from_dict(data, name="x")))
+    modules: dict = {}
+    a = _fused(loops[0], modules)
+    ga = a._guards(20.0)[1]                          # built (and kept) before the second robot's view
+    b = _fused(loops[1], modules)
+    assert a.module is b.module                      # one structure, one compiled module
+    gb = b._guards(20.0)[1]
+    np.testing.assert_array_equal(ga, fuse(loops[0])._guards(20.0)[1])
+    assert not np.array_equal(ga, gb)                # the longer robot has its own ranges

@@ -862,56 +862,29 @@ class FusedLoop:
         ``solver.method`` says (same contract as :func:`uwsnake.sim.simulate`). ``progress(frac)``,
         if given, is called from the waiting thread about every 50 ms with the fraction of the
         horizon done (the integrator writes the time reached after every accepted step)."""
-        from .simulate import Result, SolverOptions, _bad, output_grid
-        solver = SolverOptions() if solver is None else solver
         loop = self.loop
-        names = loop.state_names
-        x = np.array(loop.initial_state() if x0 is None else x0, dtype=np.float64)
-        z = np.array(loop.initial_discrete_state() if z0 is None else z0, dtype=np.float64)
-        t_grid = output_grid(t_start, t_final, output_step)
-        n_out = len(t_grid)
-        X = np.empty((n_out, x.size))
-        Z = np.empty((n_out, z.size))
-        X[0] = x
-        Z[0] = z
-        if not np.all(np.isfinite(x)):
-            return Result(t=t_grid[:1].copy(), states=X[:1].copy(), state_names=names, status="failed",
-                          message=f"initial state {_bad(names, x)} is not finite", n_rhs=0,
-                          discrete=Z[:1].copy(), discrete_names=loop.discrete_state_names)
-        seg_t, seg_due, due_table = self.segments(t_start, t_final)
-        method = self._method(solver)
-        integrate = getattr(self.module, INTEGRATOR_FUNCTIONS[method])
+        x = loop.initial_state() if x0 is None else x0
+        z = loop.initial_discrete_state() if z0 is None else z0
+        plan = self.batch_plan(t_final, t_start=t_start, output_step=output_step, solver=solver)
         info = np.zeros(4)
-        y_last = np.zeros(x.size)
         ctl = np.zeros(2)                      # [stop request, run began] (sim/guards.py)
-        guards, garr = self._guards(solver.divergence_speed)
-        max_rhs = evaluation_budget(solver, duration=t_final - t_start, n_segments=len(seg_t) - 1, n_states=x.size)
-        error = ""
-        args = integrator_args(x0=x, z=z, p=self.params, ext=self._ext, seg_t=seg_t, seg_due=seg_due,
-                               due_table=due_table, t_grid=t_grid, X=X, Z=Z, max_rhs=max_rhs, info=info,
-                               y_last=y_last, ctl=ctl, guard=garr, **solver_settings(solver))
+        span = plan.t_final - plan.t_start
 
-        def run() -> int:
-            return integrate(*args)
-        try:
-            span = float(t_final - t_start)
-            def watch():                       # from the waiting thread, every 50 ms at most
-                if progress is not None and span > 0:
-                    progress((info[1] - t_start) / span)
-                if ctl[0] == 0.0 and pace_exceeded(info, t_start, t_final, max_rhs):
-                    ctl[0] = STOP_PACE         # cannot finish within its budget: stop now
-            code, _ = run_watched(run, ctl, float(solver.max_wall_time), on_wait=watch)
-        except Exception as exc:               # a kernel raised (an input outside its domain)
-            code, error = -1, f"{type(exc).__name__}: {exc}"
-        if code == 5 and ctl[0] == STOP_PACE:
-            error = pace_message(solver, float(info[1]), int(info[2]), max_rhs, float(t_start), float(t_final))
-        return self._result(code, info, y_last, error, t_grid, X, Z, method, solver,
-                            stop=ctl[0], guards=guards, max_rhs=max_rhs)
+        def watch():                           # from the waiting thread, every 50 ms at most
+            if progress is not None and span > 0:
+                progress((info[1] - plan.t_start) / span)
+            if ctl[0] == 0.0 and pace_exceeded(info, plan.t_start, plan.t_final, plan.max_rhs):
+                ctl[0] = STOP_PACE             # cannot finish within its budget: stop now
+        # one robot of a batch of one, in a worker thread so that a Ctrl-C here reaches it
+        result, _ = run_watched(lambda: self.run_robot(plan, self.params, x, z, ctl, info), ctl,
+                                float(plan.solver.max_wall_time), on_wait=watch)
+        return result
 
     def _guards(self, speed: float):
         """The loop's divergence guards for ``solver.divergence_speed = speed`` and their array (built
         once per speed: they depend on the loop's blocks only)."""
-        cache = self.__dict__.setdefault("_guard_cache", {})
+        cache = self.loop.__dict__.setdefault("_guard_cache", {})     # on the loop: a FusedLoop copied for
+        # another loop of the structure (batch.run_cells) has other parameters, so other ranges
         if speed not in cache:
             guards = loop_guards(self.loop, speed)
             cache[speed] = (guards, guard_array(guards))

@@ -132,11 +132,8 @@ def main(argv=None) -> int:
         return 0
     if not args.base:
         ap.error("--base is required")
-    base_env = dict(os.environ, PYTHONPATH=os.path.abspath(args.base),
-                    UWSNAKE_CACHE_DIR=args.base_cache or os.path.join(os.path.dirname(os.path.abspath(args.base)),
-                                                                      ".uwcache"))
-    new_env = dict(os.environ)
-    new_env.pop("PYTHONPATH", None)
+    from bench_side_by_side import process_envs
+    base_env, new_env = process_envs(args.base, args.base_cache)
     envs = (("old", base_env), ("new", new_env))
     print(f"{os.cpu_count()} CPUs, load {os.getloadavg()[0]:.1f}; best of {args.rounds} interleaved rounds")
     print("rhs us: the fused rhs, thread CPU us per call; RTF: simulated s per wall s of simulate(); per CPU-s: per")

@@ -27,6 +27,16 @@ DEFAULT = ["heading-experiment", "ilos-experiment-eel", "ilos-experiment-lateral
            "vhc-experiment-lateral", "obstacle-on-path", "obstacle-left", "obstacle-right", "obstacles-several"]
 
 
+def process_envs(base: str, base_cache: str | None) -> tuple[dict, dict]:
+    """The environments of a worker process of the *base* checkout (its ``src`` first on
+    ``PYTHONPATH``, a fused-loop cache of its own) and of this checkout (the installed package)."""
+    base_env = dict(os.environ, PYTHONPATH=os.path.abspath(base),
+                    UWSNAKE_CACHE_DIR=base_cache or os.path.join(os.path.dirname(os.path.abspath(base)), ".uwcache"))
+    new_env = dict(os.environ)
+    new_env.pop("PYTHONPATH", None)
+    return base_env, new_env
+
+
 def worker(name: str, repeat: int, clock: str = "wall") -> None:
     import time
     import uwsnake
@@ -70,11 +80,7 @@ def main(argv=None) -> int:
         return 0
     if not args.base:
         ap.error("--base is required")
-    base_env = dict(os.environ, PYTHONPATH=os.path.abspath(args.base),
-                    UWSNAKE_CACHE_DIR=args.base_cache or os.path.join(os.path.dirname(os.path.abspath(args.base)),
-                                                                      ".uwcache"))
-    new_env = dict(os.environ)
-    new_env.pop("PYTHONPATH", None)
+    base_env, new_env = process_envs(args.base, args.base_cache)
     print(f"{'scenario':30s} {'RTF old':>8s} {'RTF new':>8s} {'new/old':>8s} {'rhs old':>9s} {'rhs new':>9s}")
     for name in args.names or DEFAULT:
         best = {"old": None, "new": None}
